@@ -1,0 +1,16 @@
+"""The control: what the user drives while a simulation runs (the pull; the app's height slider)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class Control:
+    pull_height_m: float  # target height of every pinch above the object's surface
+    pull_speed_m_s: float  # the pinches approach their target no faster than this
+
+    @classmethod
+    def from_model(cls, model) -> "Control":
+        pull = model.scene["pull"]
+        return cls(pull_height_m=pull["height_m"], pull_speed_m_s=pull["speed_m_s"])

@@ -1,0 +1,63 @@
+"""Contact and Coulomb friction (thesis eq. 3.4, 3.5), resolved as a velocity constraint.
+
+No penalty springs. A free point whose velocity would carry it below the
+surface within the step gets the normal impulse that makes it land exactly
+on the surface (v_n >= -d / dt). That impulse per step is the normal force
+of eq. 3.4 generalised, |F_N| dt / m: the part of all other forces (gravity,
+pressure, adhesion, springs) that presses the point into the object, zero
+when they pull it away. Friction then acts on the tangential velocity: if
+the tangential velocity change needed to stop the point is within
+mu_s |F_N| dt / m the point sticks (eq. 3.5, s = mu |F_N|); otherwise it
+slides and kinetic friction removes mu_k |F_N| dt / m of its tangential
+speed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def resolve_contact(v: np.ndarray, d: np.ndarray, n: np.ndarray, free: np.ndarray, dt_s: float,
+                    mu_static: float, mu_kinetic: float) -> tuple[np.ndarray, np.ndarray]:
+    """Apply the contact constraint and friction to ``v`` in place.
+
+    Returns the normal velocity change per point (>= 0; |F_N| = m dvn / dt)
+    and a mask of the points that stuck.
+    """
+    vn = (v * n).sum(axis=1)
+    v_land = -np.maximum(d, 0.0) / dt_s
+    hit = free & (vn < v_land)
+    dvn = np.where(hit, v_land - vn, 0.0)
+    if not hit.any():
+        return dvn, hit
+    v[hit] += dvn[hit, None] * n[hit]
+    vh, nh, dh = v[hit], n[hit], dvn[hit]
+    vt = vh - (vh * nh).sum(axis=1)[:, None] * nh
+    speed = np.sqrt((vt * vt).sum(axis=1))
+    stick = speed <= mu_static * dh
+    scale = np.where(stick, 0.0, 1.0 - mu_kinetic * dh / np.maximum(speed, 1e-300))
+    v[hit] = vh - vt + np.maximum(scale, 0.0)[:, None] * vt
+    stuck = np.zeros_like(hit)
+    stuck[hit] = stick
+    return dvn, stuck
+
+
+def project_out(collider, x: np.ndarray, v: np.ndarray, free: np.ndarray) -> None:
+    """Move free points that ended inside the object back onto its surface and remove their inward velocity."""
+    d, n = collider.query(x)
+    inside = free & (d < 0.0)
+    if inside.any():
+        x[inside] -= d[inside, None] * n[inside]
+        vn = (v[inside] * n[inside]).sum(axis=1)
+        v[inside] -= np.minimum(vn, 0.0)[:, None] * n[inside]
+
+
+def update_touching(touching: np.ndarray, d: np.ndarray, touch_gap_m: float, lift_gap_m: float) -> bool:
+    """Hysteresis: a point touches below touch_gap and stays touching until above lift_gap.
+
+    Updates ``touching`` in place and returns whether anything changed.
+    """
+    new = np.where(touching, d < lift_gap_m, d < touch_gap_m)
+    changed = bool((new != touching).any())
+    touching[:] = new
+    return changed

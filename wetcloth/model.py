@@ -1,0 +1,257 @@
+"""The model: everything a scene fixes once (topology, rest shape, masses, material, colliders, effects).
+
+A :class:`Model` holds no run-time state, so it can be built, compared and
+reused for many runs. :func:`build_model` turns a validated scene dictionary
+(:func:`wetcloth.scene.load_scene`) into one; :meth:`Model.initial_state` gives
+the state at t = 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import cloth
+from .colliders import Collider, make_collider
+from .scene import SceneError
+from .state import State
+
+
+@dataclass(frozen=True, eq=False)
+class Pinch:
+    """One pull point: the grabbed points move together along ``direction``."""
+
+    uv: tuple[float, float]
+    indices: np.ndarray  # (k,) grabbed point indices
+    direction: np.ndarray  # (3,) unit lift direction (the object's normal)
+    start_height_m: float  # height of the pinch centre above the surface at t = 0
+
+
+@dataclass(frozen=True, eq=False)
+class Model:
+    scene: dict
+    # topology
+    n: int
+    size_m: float
+    spacing_m: float
+    uv: np.ndarray  # (N, 2)
+    triangles: np.ndarray  # (T, 3)
+    edges: np.ndarray  # (E, 2) mesh edges (pocket connectivity)
+    boundary: np.ndarray  # (N,) bool, the free edge
+    x_start: np.ndarray  # (N, 3) positions at t = 0
+    # springs: structural then shear
+    springs: np.ndarray  # (S, 2)
+    rest_length_m: np.ndarray  # (S,)
+    stiffness_n_m: np.ndarray  # (S,)
+    damping_n_s_m: np.ndarray  # (S,)
+    bending: sp.csr_matrix  # (N, N) scalar stiffness of the linear bending springs
+    # per point
+    area_m2: np.ndarray  # (N,) rest area per point
+    mass_kg: np.ndarray  # (N,)
+    drag_n_s_m: np.ndarray  # (N,) air drag coefficient per point
+    gravity_m_s2: np.ndarray  # (3,)
+    # contact
+    collider: Collider
+    up: np.ndarray  # (3,) the object's up direction (heights are measured along it)
+    ref_point: np.ndarray  # (3,) the surface point under the cloth's start centre
+    friction_static: float
+    friction_kinetic: float
+    touch_gap_m: float
+    lift_gap_m: float
+    # pull
+    pinches: tuple[Pinch, ...]
+    pinned: np.ndarray  # (N,) bool: kinematic points (pinches, held edge)
+    hold_edge: bool
+    pull_speed_m_s: float
+    pull_delay_s: float
+    # wet physics
+    wetness: float
+    adhesion_pa: float  # film suction at zero gap (thesis eq. 3.6, as a Laplace pressure)
+    capillary_range_m: float
+    seals: bool
+    atmospheric_pressure_pa: float
+    initial_air_m3: float
+    leak_conductance_m3_s_pa: float
+    entry_pressure_pa: float
+    floor_film_m: float
+    # solver
+    integrator: str
+    dt_s: float
+    cg_tolerance: float
+    cg_max_iterations: int
+    max_substeps: int
+    effects: tuple[str, ...] = field(default=())
+
+    @property
+    def n_points(self) -> int:
+        return self.n * self.n
+
+    def has(self, effect: str) -> bool:
+        return effect in self.effects
+
+    def initial_state(self) -> State:
+        return State.initial(self)
+
+
+DEFAULT_DT_S = {"symplectic": 1.0 / 600.0, "implicit": 1.0 / 240.0}
+
+
+def _place(collider: Collider, size_m: float, uv: np.ndarray, gap_m: float) -> tuple[np.ndarray, np.ndarray]:
+    origin, eu, ev = collider.frame(size_m)
+    up = np.cross(eu, ev)
+    local = (uv - 0.5) * size_m
+    x = origin + local[:, :1] * eu + local[:, 1:] * ev + gap_m * up
+    return x, origin
+
+
+def _dome(model_like: dict, x: np.ndarray, tris: np.ndarray, uv: np.ndarray, collider: Collider, volume_m3: float):
+    """Raise the interior as a low dome whose gap volume (thesis eq. 3.10) is ``volume_m3``."""
+    from .forces.pressure import prism_volume
+
+    shape = np.sin(np.pi * uv[:, 0]) * np.sin(np.pi * uv[:, 1])
+    up = collider.up
+    height = 0.0
+    # The prism volume is linear in the dome height over a plane; a few secant
+    # steps make it exact over curved objects too.
+    h_lo, v_lo = 0.0, prism_volume(x, tris, collider)
+    h_hi = volume_m3 / max(model_like["area"], 1e-12) / 0.4053
+    for _ in range(8):
+        v_hi = prism_volume(x + h_hi * shape[:, None] * up, tris, collider)
+        if abs(v_hi - volume_m3) <= 1e-9 * volume_m3 or v_hi == v_lo:
+            break
+        h_lo, h_hi, v_lo = h_hi, h_hi + (volume_m3 - v_hi) * (h_hi - h_lo) / (v_hi - v_lo), v_hi
+    height = h_hi
+    return x + height * shape[:, None] * up
+
+
+def build_model(scene: dict) -> Model:
+    """Build the immutable model of a validated scene dictionary."""
+    cl, wet, obj, air, con, pull, sol = (scene[k] for k in ("cloth", "wet", "object", "air", "contact", "pull", "solver"))
+    n = cl["resolution"]
+    size = cl["size_m"]
+    h = size / (n - 1)
+    w = cl["wetness"]
+
+    collider = make_collider(obj, scene.get("_dir", "."))
+    uv = cloth.grid_uv(n)
+    x, origin = _place(collider, size, uv, cl["start_gap_m"])
+    tris = cloth.triangles(n)
+    area = cloth.point_areas(x, tris)
+
+    seals = w >= wet["sealing_threshold"] and w > 0 and obj["kind"] != "none"
+    if air["initial_volume_cm3"] > 0:
+        if not seals:
+            reason = "object.kind = 'none'" if obj["kind"] == "none" else (
+                f"cloth.wetness = {w!r} is below wet.sealing_threshold = {wet['sealing_threshold']!r}")
+            raise SceneError(f"air.initial_volume_cm3 = {air['initial_volume_cm3']!r} needs a cloth that seals: {reason}")
+        x = _dome({"area": size * size}, x, tris, uv, collider, air["initial_volume_cm3"] * 1e-6)
+
+    struct = cloth.structural_springs(n)
+    shear = cloth.shear_springs(n)
+    springs = np.vstack([struct, shear])
+    rest = np.concatenate([np.full(len(struct), h), np.full(len(shear), h * np.sqrt(2.0))])
+    # A structural spring of constant k along a grid line gives a membrane of
+    # stretch stiffness k (N/m) whatever the spacing: W/h springs in parallel,
+    # each stretched by h * strain. The same holds for the diagonals.
+    k = np.concatenate([np.full(len(struct), cl["stretch_stiffness_n_m"]), np.full(len(shear), cl["shear_stiffness_n_m"])])
+    bending_nm = cl["bending_rigidity_nm"] * (1.0 - w * (1.0 - wet["bending_wet_factor"]))
+    mass = cl["areal_density_kg_m2"] * (1.0 + w * wet["uptake"]) * area  # thesis eq. 3.3
+
+    pinches = []
+    pinned = np.zeros(n * n, bool)
+    up = collider.up
+    # Heights are measured along `up` from the surface under the cloth's start centre.
+    ref_point = origin + (cl["start_gap_m"] * up if obj["kind"] == "none" else 0.0)
+    for u, v in pull["points"]:
+        grid_xy = uv * size
+        dist = np.linalg.norm(grid_xy - np.array([u, v]) * size, axis=1)
+        idx = np.flatnonzero(dist <= pull["radius_m"] + 1e-12)
+        if len(idx) == 0:
+            idx = np.array([int(dist.argmin())])
+        if pinned[idx].any():
+            raise SceneError(f"pull.points: the pinch at [{u}, {v}] overlaps another pinch; move it or reduce pull.radius_m")
+        pinned[idx] = True
+        centre = x[idx].mean(axis=0)
+        start_h = float((centre - ref_point) @ up) if obj["kind"] == "none" else float(collider.query(centre[None])[0][0])
+        pinches.append(Pinch((u, v), idx, up.copy(), start_h))
+    boundary = cloth.boundary_mask(n)
+    if pull["hold_edge"]:
+        if (pinned & boundary).any():
+            raise SceneError("pull.hold_edge = true: a pinch grabs the free edge too; move it inwards")
+        pinned |= boundary
+
+    mu_s = cl["friction_static"] + w * (wet["friction_static"] - cl["friction_static"])
+    mu_k = cl["friction_kinetic"] + w * (wet["friction_kinetic"] - cl["friction_kinetic"])
+    adhesion_pa = w * 2.0 * wet["surface_tension_n_m"] * np.cos(np.radians(wet["contact_angle_deg"])) / wet["capillary_range_m"]
+
+    has_object = obj["kind"] != "none"
+    effects = ["gravity", "springs"]
+    if bending_nm > 0 and n >= 3:
+        effects.append("bending")
+    if cl["damping_s"] > 0:
+        effects.append("damping")
+    if cl["air_drag_kg_m2_s"] > 0:
+        effects.append("drag")
+    if has_object:
+        effects += ["contact", "friction"]
+        if adhesion_pa > 0:
+            effects.append("adhesion")
+        if seals:
+            effects.append("air")
+    integrator = sol["integrator"]
+    dt = sol["dt_s"] or DEFAULT_DT_S[integrator]
+
+    def frozen(a):
+        a = np.ascontiguousarray(a)
+        a.flags.writeable = False
+        return a
+
+    return Model(
+        scene=scene,
+        n=n,
+        size_m=size,
+        spacing_m=h,
+        uv=frozen(uv),
+        triangles=frozen(tris),
+        edges=frozen(cloth.mesh_edges(tris)),
+        boundary=frozen(boundary),
+        x_start=frozen(x),
+        springs=frozen(springs),
+        rest_length_m=frozen(rest),
+        stiffness_n_m=frozen(k),
+        damping_n_s_m=frozen(cl["damping_s"] * k),
+        bending=cloth.bending_matrix(n, h, bending_nm),
+        area_m2=frozen(area),
+        mass_kg=frozen(mass),
+        drag_n_s_m=frozen(cl["air_drag_kg_m2_s"] * area),
+        gravity_m_s2=frozen(np.array([0.0, 0.0, -sol["gravity_m_s2"]])),
+        collider=collider,
+        up=frozen(up.copy()),
+        ref_point=frozen(np.asarray(ref_point, float)),
+        friction_static=mu_s,
+        friction_kinetic=mu_k,
+        touch_gap_m=con["touch_gap_m"],
+        lift_gap_m=con["lift_gap_m"],
+        pinches=tuple(pinches),
+        pinned=frozen(pinned),
+        hold_edge=pull["hold_edge"],
+        pull_speed_m_s=pull["speed_m_s"],
+        pull_delay_s=pull["delay_s"],
+        wetness=w,
+        adhesion_pa=float(adhesion_pa),
+        capillary_range_m=wet["capillary_range_m"],
+        seals=seals,
+        atmospheric_pressure_pa=air["atmospheric_pressure_pa"],
+        initial_air_m3=air["initial_volume_cm3"] * 1e-6,
+        leak_conductance_m3_s_pa=air["leak_conductance"],
+        entry_pressure_pa=air["entry_pressure_pa"],
+        floor_film_m=air["floor_film_m"],
+        integrator=integrator,
+        dt_s=dt,
+        cg_tolerance=sol["cg_tolerance"],
+        cg_max_iterations=sol["cg_max_iterations"],
+        max_substeps=sol["max_substeps"],
+        effects=tuple(effects),
+    )

@@ -1,0 +1,229 @@
+"""Implicit (backward) Euler, linearised once per step (Baraff & Witkin 1998).
+
+(M - dt dF/dv - dt^2 dF/dx) dv = dt (F + dt dF/dx v),  v += dv,  x += dt v.
+
+The system matrix holds the springs' stiffness and damping blocks (assembled
+into a CSR pattern fixed at start-up: only its values change per step), the
+constant bending matrix, the air drag, and, applied matrix-free, the rank-one
+Boyle stiffness (K / V^2) g g^T of each sealed pocket, g = dV/dx: the stiff
+part of the pressure when a pocket holding air is squeezed. The pressure
+difference times the volume's curvature, adhesion and friction stay explicit
+(they are bounded).
+
+Constraints enter the conjugate-gradient solve through Baraff & Witkin's
+filter: pinched points are fully prescribed; points in contact have their
+normal velocity prescribed (they land on the surface), and points that stuck
+by static friction in the last step are fully held. After the solve the
+constraint forces are read from the residual: contact points that the object
+would have to pull are released, held points whose tangential force exceeds
+mu_s |F_N| start to slide (kinetic friction is then applied to their
+velocity, as in Bridson et al. 2002), points that would still penetrate are
+added, and the solve is repeated (at most ``MAX_PASSES`` times).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .base import Solver
+
+FREE, NORMAL, FULL = 0, 1, 2
+MAX_PASSES = 12
+
+
+class ImplicitEuler(Solver):
+    name = "implicit"
+
+    def __init__(self, model):
+        super().__init__(model)
+        self._build_pattern()
+        self._base_dt = None
+        self.last_iterations = 0
+        self.dv_guess = np.zeros((model.n_points, 3))
+
+
+    # -- the sparse pattern ---------------------------------------------------------
+    def _build_pattern(self) -> None:
+        m = self.model
+        N = m.n_points
+        n3 = 3 * N
+        sp_i, sp_j = self.forces.springs.i, self.forces.springs.j
+        a, b = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
+        a, b = a.ravel(), b.ravel()  # block entry order (a, b) row-major, as H.reshape(S, 9)
+        key = lambda r, c: r.astype(np.int64) * n3 + c.astype(np.int64)
+        k_ij = key(3 * sp_i[:, None] + a, 3 * sp_j[:, None] + b).ravel()
+        k_ji = key(3 * sp_j[:, None] + a, 3 * sp_i[:, None] + b).ravel()
+        pts = np.arange(N)
+        k_diag = key(3 * pts[:, None] + a, 3 * pts[:, None] + b).ravel()
+        Kb = m.bending.tocoo()
+        k_bend = key(3 * Kb.row[:, None] + np.arange(3), 3 * Kb.col[:, None] + np.arange(3)).ravel()
+        keys = np.unique(np.concatenate([k_ij, k_ji, k_diag, k_bend]))
+        rows, cols = np.divmod(keys, n3)
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n3))])
+        self.data = np.zeros(len(keys))
+        self.A = sp.csr_matrix((self.data, cols.astype(np.int32), indptr.astype(np.int32)), shape=(n3, n3))
+        self.data = self.A.data  # the matrix's own buffer: written in place each step
+        self.s_ij = np.searchsorted(keys, k_ij)
+        self.s_ji = np.searchsorted(keys, k_ji)
+        self.s_diag = np.searchsorted(keys, k_diag)
+        self.s_bend = np.searchsorted(keys, k_bend)
+        self.bend_vals = np.repeat(Kb.data, 3)
+        self.s_dof_diag = np.searchsorted(keys, key(np.arange(n3), np.arange(n3)))
+
+    def _base(self, dt_s: float) -> np.ndarray:
+        """The step-independent part: M + dt * drag + dt^2 K_bend (cached per dt)."""
+        if self._base_dt != dt_s:
+            m = self.model
+            base = np.zeros_like(self.data)
+            base[self.s_dof_diag] += np.repeat(np.asarray(m.mass_kg) + dt_s * np.asarray(m.drag_n_s_m), 3)
+            if m.has("bending"):
+                base[self.s_bend] += dt_s * dt_s * self.bend_vals
+            self._base_data, self._base_dt = base, dt_s
+        return self._base_data
+
+    def _assemble(self, dt_s: float) -> None:
+        H = self.forces.springs.blocks(dt_s).reshape(-1, 9)
+        self.data[:] = self._base(dt_s)
+        self.data[self.s_ij] -= H.ravel()
+        self.data[self.s_ji] -= H.ravel()  # the blocks are symmetric
+        self.data[self.s_diag] += (self.forces.springs.B_abs @ H).ravel()
+
+    def _matvec(self, p: np.ndarray, dt_s: float) -> np.ndarray:
+        out = (self.A @ p.ravel()).reshape(-1, 3)
+        if self.forces.air is not None:
+            self.forces.air.rank_one_matvec(p, out, dt_s * dt_s)
+        return out
+
+    # -- the step -------------------------------------------------------------------
+    def _step(self, state, control, dt_s: float) -> None:
+        m = self.model
+        mass = np.asarray(m.mass_kg)
+        x, v = state.x, state.v
+        targets = self.advance_pinches(state, control, dt_s, state.t_s)
+        d, n = self.contact_geometry(state)
+        f = self.forces.evaluate(state, x, v, d, n, dt_s).copy()
+        self._assemble(dt_s)
+        # b = dt (F + dt dF/dx v) with dF/dx = -(K_springs + K_bend + rank one); the damping part of A is not in it.
+        Kv = self._matvec(v, dt_s) - mass[:, None] * v - dt_s * np.asarray(m.drag_n_s_m)[:, None] * v
+        Kv -= dt_s * self._damping_matvec(v)
+        b = dt_s * f - Kv  # Kv here is dt^2 K v
+        # Constraints.
+        ctype = np.zeros(m.n_points, np.int8)
+        z = np.zeros_like(v)
+        pin = self.pinned
+        ctype[pin] = FULL
+        z[pin] = (targets - x[pin]) / dt_s - v[pin]
+        if self.contact:
+            v_land = -np.maximum(d, 0.0) / dt_s
+            v_pred = v + dt_s * f / mass[:, None]
+            cand = self.free & np.isfinite(d) & ((v_pred * n).sum(axis=1) < v_land)
+        else:
+            cand = np.zeros(m.n_points, bool)
+            v_land = np.zeros(m.n_points)
+        # Normal force of eq. 3.4: the part of the forces at the start of the step that
+        # presses a point into the object (gravity + pressure + adhesion - lifting springs).
+        fn = np.maximum(-(f * n).sum(axis=1), 0.0) if self.contact else None
+        self.last_iterations = 0
+        self.last_passes = 0
+        for attempt in range(MAX_PASSES):
+            ctype[self.free] = FREE
+            ctype[cand] = NORMAL
+            self._contact_targets(z, v, n, v_land, cand)
+            dv = self._pcg(b, z, ctype, n, dt_s)
+            self.dv_guess = dv
+            self.last_passes += 1
+            if not self.contact or attempt == MAX_PASSES - 1:
+                break
+            # Contact points the object would have to pull are released; free points
+            # that would still penetrate are added; then the system is solved again,
+            # starting from this solution. A point held one step too long while the
+            # pinch rises stores tension that snaps back, so the passes go on until
+            # the contact set is consistent (as a lifted tent peels a ring a pass).
+            r = (self._matvec(dv, dt_s) - b) / dt_s
+            release = cand & ((r * n).sum(axis=1) < 0.0)
+            pen = self.free & ~cand & np.isfinite(d) & (((v + dv) * n).sum(axis=1) < v_land - 1e-9)
+            if not (release.any() or pen.any()):
+                break
+            cand = (cand & ~release) | pen
+        self.dv_guess = dv
+        v += dv
+        if self.contact and cand.any():
+            state.sticking = self._friction(v, n, cand, fn, dt_s, mass)
+        else:
+            state.sticking = np.zeros(m.n_points, bool)
+        x += dt_s * v
+        x[pin] = targets
+        self.finish_positions(state)
+        if len(pin):
+            r = (self._matvec(dv, dt_s) - b) / dt_s  # the pinches' constraint forces
+            self.store_pinch_forces(state, r[pin])
+
+    def _damping_matvec(self, p: np.ndarray) -> np.ndarray:
+        """C p for the spring damping blocks c u u^T (already inside A; needed to form b and residuals)."""
+        if not self.forces.damping:
+            return np.zeros_like(p)
+        s = self.forces.springs
+        rel = ((p[s.j] - p[s.i]) * s.u).sum(axis=1) * s.c
+        return -(s.B @ (rel[:, None] * s.u))
+
+    @staticmethod
+    def _contact_targets(z, v, n, v_land, cand) -> None:
+        z[cand] = (v_land[cand] - (v[cand] * n[cand]).sum(axis=1))[:, None] * n[cand]
+
+    def _friction(self, v, n, contact, fn, dt_s, mass) -> np.ndarray:
+        """Coulomb friction on the contact points' velocities (eq. 3.5); returns the points that stuck.
+
+        Static: a point whose tangential velocity is within mu_s |F_N| dt / m of zero stops.
+        Kinetic: otherwise mu_k |F_N| dt / m of its tangential speed is removed.
+        """
+        m = self.model
+        dvn = np.where(contact, fn * dt_s / mass, 0.0)
+        vt = v - (v * n).sum(axis=1)[:, None] * n
+        speed = np.sqrt((vt * vt).sum(axis=1))
+        stick = contact & (speed <= m.friction_static * dvn)
+        scale = np.where(stick, 0.0, np.maximum(0.0, 1.0 - m.friction_kinetic * dvn / np.maximum(speed, 1e-300)))
+        scale = np.where(contact, scale, 1.0)
+        v -= (1.0 - scale)[:, None] * vt
+        return stick
+
+    def _pcg(self, b, z, ctype, n, dt_s) -> np.ndarray:
+        """Baraff & Witkin's modified preconditioned conjugate gradients with the constraint filter.
+
+        The filter zeroes fully constrained points and the normal component of
+        normal-constrained ones. Stops when the preconditioned residual is below
+        ``cg_tolerance`` times that of the right-hand side, or of the impulse gravity
+        gives the cloth in one step if that is larger (a floor that keeps the solve
+        from chasing round-off in a cloth at rest).
+        """
+        keep = (ctype != FULL).astype(float)[:, None]
+        w = np.where((ctype == NORMAL)[:, None], n, 0.0)
+
+        def filt(p):
+            p -= (p * w).sum(axis=1)[:, None] * w
+            p *= keep
+            return p
+
+        inv_diag = (1.0 / self.data[self.s_dof_diag]).reshape(-1, 3)
+        precond = lambda r: inv_diag * r
+        dv = filt(self.dv_guess.copy()) + z
+        r = filt(b - self._matvec(dv, dt_s))
+        bf = filt(b.copy())
+        m = self.model
+        gravity_impulse2 = float((np.asarray(m.mass_kg) * (np.linalg.norm(m.gravity_m_s2) * dt_s) ** 2).sum())
+        delta0 = max(float((bf * inv_diag * bf).sum()), gravity_impulse2 * float(inv_diag.mean()) * float(np.mean(m.mass_kg)))
+        c = filt(precond(r))
+        delta = float((r * c).sum())
+        tol2 = m.cg_tolerance**2 * delta0
+        it = 0
+        while delta > tol2 and it < m.cg_max_iterations:
+            q = filt(self._matvec(c, dt_s))
+            alpha = delta / float((c * q).sum())
+            dv += alpha * c
+            r -= alpha * q
+            s = precond(r)
+            delta_old, delta = delta, float((r * s).sum())
+            c = filt(s + (delta / delta_old) * c)
+            it += 1
+        self.last_iterations += it
+        return dv

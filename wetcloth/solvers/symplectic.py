@@ -1,0 +1,59 @@
+"""Symplectic (semi-implicit) Euler with adaptive substeps.
+
+v <- v + h F(x, v) / m, then contact and friction on v, then x <- x + h v.
+The substep h is the largest stable one for the current stiffness
+(:meth:`Solver.stable_dt`: springs, bending, adhesion and the air pockets'
+Boyle stiffness, which grows as a pocket holding air is squeezed), so the
+user's ``dt_s`` is only how often the state is reported: a step of
+``dt_s`` takes ceil(dt_s / h) substeps. Explicit, so each substep is cheap,
+but this cloth needs tens to hundreds of them per 1/60 s frame.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..forces.contact import resolve_contact
+from .base import Solver
+
+
+class SymplecticEuler(Solver):
+    name = "symplectic"
+
+    def __init__(self, model):
+        super().__init__(model)
+        self.last_substeps = 0
+
+    def substeps(self, dt_s: float) -> int:
+        return max(1, min(self.model.max_substeps, math.ceil(dt_s / self.stable_dt() - 1e-9)))
+
+    def _step(self, state, control, dt_s: float) -> None:
+        n_sub = self.substeps(dt_s)
+        self.last_substeps = n_sub
+        h = dt_s / n_sub
+        reaction = np.zeros((len(self.pinned), 3))
+        for k in range(n_sub):
+            reaction += self._substep(state, control, h, state.t_s + k * h)
+        self.store_pinch_forces(state, reaction / n_sub)
+
+    def _substep(self, state, control, h: float, t_s: float) -> np.ndarray:
+        m = self.model
+        x, v = state.x, state.v
+        targets = self.advance_pinches(state, control, h, t_s)
+        d, n = self.contact_geometry(state)
+        f = self.forces.evaluate(state, x, v, d, n, h)
+        pin = self.pinned
+        v_pin_old = v[pin].copy()
+        v += (h / np.asarray(m.mass_kg))[:, None] * f
+        v[pin] = (targets - x[pin]) / h
+        reaction = np.asarray(m.mass_kg)[pin, None] * (v[pin] - v_pin_old) / h - f[pin]
+        if self.contact:
+            _, stuck = resolve_contact(v, d, n, self.free, h, m.friction_static,
+                                       m.friction_kinetic)
+            state.sticking = stuck
+        x += h * v
+        x[pin] = targets
+        self.finish_positions(state)
+        return reaction

@@ -1,0 +1,63 @@
+"""The state: what a step changes (positions, velocities, contact flags, the air in each pocket).
+
+Plain NumPy arrays in a small dataclass. Solvers read a state and write the
+next one; observables are pure functions of a model and a state.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class State:
+    t_s: float
+    x: np.ndarray  # (N, 3) positions, m
+    v: np.ndarray  # (N, 3) velocities, m/s
+    touching: np.ndarray  # (N,) bool: in contact with the object (with hysteresis)
+    sticking: np.ndarray  # (N,) bool: held by static friction in the last step
+    pinch_height_m: np.ndarray  # (P,) current height of each pinch above the surface
+    pinch_force_n: np.ndarray  # (P, 3) force each pinch exerted on the cloth in the last step
+    steps: int = 0
+    # Air pockets (the wet physics): per-point label into the per-pocket arrays.
+    pocket_label: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (N,), -1: no pocket
+    pocket_air_pa_m3: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (M,) K = P V per pocket
+    pocket_sealed: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # (M,)
+    pocket_volume_m3: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (M,) gap volume (eq. 3.10)
+    pocket_pressure_pa: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (M,) inside pressure
+    point_dp_pa: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (N,) P_in - P_o under each point
+
+    @classmethod
+    def initial(cls, model) -> "State":
+        N = model.n_points
+        x = np.array(model.x_start)
+        d, _ = model.collider.query(x)
+        touching = d < model.lift_gap_m
+        P = len(model.pinches)
+        s = cls(
+            t_s=0.0,
+            x=x,
+            v=np.zeros((N, 3)),
+            touching=touching,
+            sticking=touching.copy(),
+            pinch_height_m=np.array([p.start_height_m for p in model.pinches], float),
+            pinch_force_n=np.zeros((P, 3)),
+            pocket_label=np.full(N, -1, np.int64),
+            point_dp_pa=np.zeros(N),
+        )
+        if model.has("air"):
+            from .forces.pressure import AirPockets
+
+            AirPockets(model).initialise(s)
+        return s
+
+    def copy(self) -> "State":
+        return copy.deepcopy(self)
+
+    def assign(self, other: "State") -> None:
+        """Copy ``other`` into this state (arrays copied, no aliasing)."""
+        for k, v in other.__dict__.items():
+            setattr(self, k, v.copy() if isinstance(v, np.ndarray) else v)
