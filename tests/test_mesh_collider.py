@@ -47,8 +47,9 @@ def test_icosphere_distance_and_normals_bounded_by_chord_error():
     surface the normal's angle to the radial direction is at most
     asin(sqrt(dr (2|x| - r - r_plane)) / (|x| - r)) outside and
     asin(sqrt(2 r e) / (r_plane - |x|)) with e = (r^2 - r_plane^2) / (2 |x|)
-    inside, between 2.7 and 30 degrees here; the test asserts both the bound
-    and that the mean angle is under 1 degree.
+    inside (2.7 to 31 degrees here, loosest just inside). The test asserts
+    that bound, and as a regression guard that the largest angle is under 5
+    degrees and the mean under 1 degree.
     """
     r_m = 0.1
     mesh = trimesh.creation.icosphere(subdivisions=4, radius=r_m)
@@ -74,7 +75,7 @@ def test_icosphere_distance_and_normals_bounded_by_chord_error():
     far = out | ins
     angle = np.arccos(np.clip((n[far] * x[far]).sum(1) / rho[far], -1.0, 1.0))
     assert np.all(angle <= np.arcsin(np.minimum(sin_bound[far], 1.0)) + 1e-9)
-    assert np.degrees(angle.mean()) < 1.0
+    assert np.degrees(angle.max()) < 5.0 and np.degrees(angle.mean()) < 1.0
 
 
 def _box_sdf(p, half_m):
@@ -159,7 +160,7 @@ def test_normal_is_the_gradient_of_the_distance():
     collider = MeshCollider(mesh)
     rng = np.random.default_rng(RNG_SEED + 3)
     s = mesh.sample(300, seed=RNG_SEED)
-    _, s_normal = MeshCollider(mesh).query(s)
+    _, s_normal = collider.query(s)
     x = s + s_normal * rng.uniform(0.001, 0.05, size=(300, 1)) * rng.choice([-0.4, 1.0], size=(300, 1))
     d, n = collider.query(x)
     assert np.all(np.abs(d) >= 1e-4)

@@ -409,7 +409,8 @@ class MeshCollider(Collider):
             if level + 1 == len(self._levels):  # leaves: on to their triangles
                 step = _CHUNK_PAIRS // self._leaf_tris.shape[1]
                 for start in range(0, len(owner), step):
-                    self._nearest_in_leaves(x, xt, owner[start : start + step], node[start : start + step], tri, dist2, limit2)
+                    piece = owner[start : start + step], node[start : start + step]
+                    self._nearest_in_leaves(x, xt, *piece, tri, dist2, limit2)
                 continue
             # On to the children 2i and 2i + 1 of every node i still in the running.
             owner = np.repeat(owner, 2)

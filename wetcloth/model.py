@@ -95,7 +95,10 @@ class Model:
         return State.initial(self)
 
 
-DEFAULT_DT_S = {"symplectic": 1.0 / 600.0, "implicit": 1.0 / 240.0}
+# Implicit Euler is stable at far larger steps, but at 1/240 s a rising tent peels
+# several rings of contact per step (more solver passes) and sealed pockets fragment
+# at the rim; 1 ms agrees with the symplectic reference (see README).
+DEFAULT_DT_S = {"symplectic": 1.0 / 600.0, "implicit": 1.0 / 1000.0}
 
 
 def _place(collider: Collider, size_m: float, uv: np.ndarray, gap_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -142,10 +145,11 @@ def build_model(scene: dict) -> Model:
 
     seals = w >= wet["sealing_threshold"] and w > 0 and obj["kind"] != "none"
     if air["initial_volume_cm3"] > 0:
-        if not seals:
-            reason = "object.kind = 'none'" if obj["kind"] == "none" else (
-                f"cloth.wetness = {w!r} is below wet.sealing_threshold = {wet['sealing_threshold']!r}")
-            raise SceneError(f"air.initial_volume_cm3 = {air['initial_volume_cm3']!r} needs a cloth that seals: {reason}")
+        if obj["kind"] == "none":
+            raise SceneError(f"air.initial_volume_cm3 = {air['initial_volume_cm3']!r} needs an object to trap air against "
+                             "(object.kind = 'none')")
+        # The cloth starts as a low dome over that much air. A cloth too dry to seal
+        # (below wet.sealing_threshold) lets it escape: the dome just falls.
         x = _dome({"area": size * size}, x, tris, uv, collider, air["initial_volume_cm3"] * 1e-6)
 
     struct = cloth.structural_springs(n)
@@ -165,8 +169,8 @@ def build_model(scene: dict) -> Model:
     # Heights are measured along `up` from the surface under the cloth's start centre.
     ref_point = origin + (cl["start_gap_m"] * up if obj["kind"] == "none" else 0.0)
     for u, v in pull["points"]:
-        grid_xy = uv * size
-        dist = np.linalg.norm(grid_xy - np.array([u, v]) * size, axis=1)
+        offset = uv * size - np.array([u, v]) * size
+        dist = np.abs(offset).max(axis=1) if pull["shape"] == "square" else np.linalg.norm(offset, axis=1)
         idx = np.flatnonzero(dist <= pull["radius_m"] + 1e-12)
         if len(idx) == 0:
             idx = np.array([int(dist.argmin())])

@@ -91,12 +91,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "floor_film_m": _f(2e-5, 0.0, 1e-2, "volume floor: a film this thick over a pocket's area (Boyle's law stays finite)", lo_open=True),
     },
     "contact": {
-        "touch_gap_m": _f(3e-4, 0.0, 0.01, "a lifted point touches again when its gap falls below this", lo_open=True),
-        "lift_gap_m": _f(1e-3, 0.0, 0.05, "a touching point counts as lifted when its gap rises above this", lo_open=True),
+        "touch_gap_m": _f(2e-5, 0.0, 0.01, "a lifted point touches again when its gap falls below this", lo_open=True),
+        "lift_gap_m": _f(5e-4, 0.0, 0.05, "a touching point counts as lifted when its gap rises above this", lo_open=True),
     },
     "pull": {
         "points": Key("points", [[0.5, 0.5]], "pinch positions in cloth coordinates [u, v] in [0, 1]^2"),
         "radius_m": _f(0.006, 0.0, 1.0, "a pinch grabs the points within this distance (at least the nearest)"),
+        "shape": Key("str", "disk", "what radius_m measures: a disk, or a square of half-side radius_m", choices=("disk", "square")),
         "height_m": _f(0.05, 0.0, 10.0, "target height of the pinched points above the object's surface"),
         "speed_m_s": _f(0.05, 0.0, 100.0, "speed at which the pinch approaches its target height", lo_open=True),
         "delay_s": _f(0.0, 0.0, 1e4, "time before the pinch starts to move"),
@@ -104,7 +105,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "solver": {
         "integrator": Key("str", "implicit", "time integrator", choices=("symplectic", "implicit")),
-        "dt_s": _f(0.0, 0.0, 0.1, "step size; 0 picks the integrator's default (symplectic 1/600 s, implicit 1/240 s)"),
+        "dt_s": _f(0.0, 0.0, 0.1, "step size; 0 picks the integrator's default (symplectic 1/600 s with stable substeps, implicit 1/1000 s)"),
         "gravity_m_s2": _f(9.8, 0.0, 100.0, "gravitational acceleration G (thesis eq. 3.3)"),
         "cg_tolerance": _f(1e-4, 0.0, 0.1, "implicit: relative residual at which conjugate gradients stops", lo_open=True),
         "cg_max_iterations": Key("int", 1000, "implicit: iteration cap of conjugate gradients", 1, 100000),

@@ -35,7 +35,7 @@ class State:
         N = model.n_points
         x = np.array(model.x_start)
         d, _ = model.collider.query(x)
-        touching = d < model.lift_gap_m
+        touching = d < model.touch_gap_m
         P = len(model.pinches)
         s = cls(
             t_s=0.0,

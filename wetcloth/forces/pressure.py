@@ -147,7 +147,7 @@ class AirPockets:
         state.point_dp_pa = dp_point
         # Force scale per point: sum over its pocket triangles of (P - P_o) A_T / 3.
         in_pocket = tri_label >= 0
-        dp_t = np.where(in_pocket, (P[np.maximum(tri_label, 0)] - self.P_o), 0.0)
+        dp_t = np.append(P, self.P_o)[tri_label] - self.P_o  # label -1 picks P_o: no force
         self.point_scale = np.bincount(self.tri_flat, weights=np.repeat(dp_t * area_t / 3.0, 3), minlength=self.N)
         # Volume gradient for the implicit solver's rank-one term of each sealed pocket.
         grad_area = np.bincount(self.tri_flat, weights=np.repeat(np.where(in_pocket, area_t / 3.0, 0.0), 3),

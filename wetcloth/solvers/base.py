@@ -33,7 +33,7 @@ class Solver:
             owner[p.indices] = k
         self.pinned_owner = owner[pinned]
         self.pinned_base = np.asarray(model.x_start)[pinned]
-        self.pinned_dir = np.array([model.pinches[k].direction if k >= 0 else np.zeros(3) for k in self.pinned_owner])
+        self.pinned_dir = np.array([model.pinches[k].direction if k >= 0 else np.zeros(3) for k in self.pinned_owner]).reshape(-1, 3)
         self.pinch_start = np.array([p.start_height_m for p in model.pinches] + [0.0])
         self.omega2_model, self.zeta_rate = self._model_frequencies()
 

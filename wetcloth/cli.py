@@ -1,0 +1,149 @@
+"""The command line: ``wetcloth run``, ``wetcloth scenes``.
+
+A user's mistake (an unknown scene, a bad key or value, an unwritable output
+folder) exits with status 2 and one line on stderr, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from .scene import SceneError, describe_keys, list_scenes, load_scene
+from .simulation import Simulation
+
+
+class UserError(Exception):
+    pass
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    """Write a file whole or not at all: a temporary file in the same folder, then a rename."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def obj_text(vertices, faces) -> str:
+    out = io.StringIO()
+    out.write("# wetcloth final mesh (metres)\n")
+    for v in vertices:
+        out.write(f"v {v[0]:.9g} {v[1]:.9g} {v[2]:.9g}\n")
+    for f in faces:
+        out.write(f"f {f[0] + 1} {f[1] + 1} {f[2] + 1}\n")
+    return out.getvalue()
+
+
+def csv_text(rows: list[dict]) -> str:
+    out = io.StringIO()
+    if rows:
+        w = csv.DictWriter(out, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return out.getvalue()
+
+
+def _json_safe(d: dict) -> dict:
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
+def cmd_run(args) -> int:
+    scene = load_scene(args.scene, args.set)
+    out_dir = None
+    if args.out:
+        out_dir = Path(args.out)
+        try:
+            out_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise UserError(f"--out {args.out}: cannot create the folder ({e.strerror})") from None
+        if not os.access(out_dir, os.W_OK):
+            raise UserError(f"--out {args.out}: the folder is not writable")
+    from .model import build_model
+
+    sim = Simulation(build_model(scene))
+    seconds = args.seconds if args.seconds is not None else sim.default_duration_s()
+    if not (math.isfinite(seconds) and 0 <= seconds <= 1e5):
+        raise UserError(f"--seconds {args.seconds!r} is not allowed: expected a number of seconds in [0, 100000]")
+    last = [time.perf_counter()]
+
+    def progress(t_s):
+        now = time.perf_counter()
+        if args.progress and now - last[0] > 2.0:
+            print(f"t = {t_s:.3f} / {seconds:.3f} s", file=sys.stderr, flush=True)
+            last[0] = now
+
+    rows = sim.advance(seconds, record=out_dir is not None, progress=progress)
+    summary = sim.summary()
+    if out_dir is not None:
+        _atomic_write(out_dir / "timeseries.csv", csv_text(rows))
+        if sim.finite:
+            _atomic_write(out_dir / "final.obj", obj_text(*sim.mesh()))
+        _atomic_write(out_dir / "summary.json", json.dumps(_json_safe(summary), indent=2) + "\n")
+    if not summary["finite"]:
+        print(f"wetcloth: the state became non-finite at t = {summary['t_s']:.4f} s; stopped there", file=sys.stderr)
+    print(json.dumps(_json_safe(summary)))
+    return 0 if summary["finite"] else 1
+
+
+def cmd_scenes(args) -> int:
+    if args.keys:
+        print(describe_keys())
+        return 0
+    scenes = list_scenes()
+    width = max((len(k) for k in scenes), default=0)
+    for name, desc in scenes.items():
+        print(f"{name:{width}s}  {desc}")
+    return 0
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UserError(message)
+
+
+def parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="wetcloth", description="Wet cloth simulation: sealed air pockets under Boyle's law.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    r = sub.add_parser("run", help="run a scene headless and print a JSON summary")
+    r.add_argument("scene", help="a scene name (see `wetcloth scenes`) or a path to a .toml file")
+    r.add_argument("--seconds", type=float, default=None,
+                   help="simulated seconds (default: until the pull reaches its height, plus 0.5 s)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scene key, value in TOML syntax (e.g. pull.points=[[0.5,0.5]]); repeatable")
+    r.add_argument("--out", help="folder for timeseries.csv, final.obj and summary.json")
+    r.add_argument("--progress", action="store_true", help="print progress to stderr every 2 s")
+    r.set_defaults(func=cmd_run)
+    s = sub.add_parser("scenes", help="list the built-in scenes")
+    s.add_argument("--keys", action="store_true", help="list every scene key with its default and range")
+    s.set_defaults(func=cmd_scenes)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = parser().parse_args(argv)
+        return args.func(args)
+    except (SceneError, UserError) as e:
+        print(f"wetcloth: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("wetcloth: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
