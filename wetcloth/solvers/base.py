@@ -97,7 +97,7 @@ class Solver:
         return w2, (beta, drag_rate)
 
     def stable_dt(self) -> float:
-        """Largest stable symplectic Euler step for the current stiffness (with a 0.8 safety factor)."""
+        """Largest stable symplectic Euler step for the current stiffness (half the Gershgorin bound: at 0.8 of it an undamped swing gained energy)."""
         w2 = self.omega2_model
         if self.forces.air is not None:
             w2 += self.forces.air.stable_omega2(np.asarray(self.model.mass_kg))
@@ -106,4 +106,4 @@ class Solver:
         w = math.sqrt(w2)
         beta, drag_rate = self.zeta_rate
         zeta = (beta * w2 + drag_rate) / (2.0 * w)
-        return 0.8 * (2.0 / w) * (math.sqrt(1.0 + zeta * zeta) - zeta)
+        return 0.5 * (2.0 / w) * (math.sqrt(1.0 + zeta * zeta) - zeta)

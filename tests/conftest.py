@@ -1,0 +1,29 @@
+"""Shared helpers for the physics tests."""
+
+import numpy as np
+import pytest
+
+from wetcloth import Simulation
+
+INTEGRATORS = ["symplectic", "implicit"]
+
+
+def make_sim(scene=None, **overrides) -> Simulation:
+    """A simulation of ``scene`` with ``section__key=value`` overrides (``cloth__resolution=10``)."""
+    return Simulation.from_scene(scene, {k.replace("__", "."): v for k, v in overrides.items()})
+
+
+@pytest.fixture(params=INTEGRATORS)
+def integrator(request):
+    return request.param
+
+
+def pocket_volume_from_mesh(x: np.ndarray, tris: np.ndarray, label: np.ndarray, k: int) -> float:
+    """Gap volume of pocket k over the plane z = 0 computed here from the mesh alone:
+    every triangle with a vertex in the pocket contributes its xy-projected area
+    times the mean height of its corners (thesis eq. 3.10, exact for a
+    piecewise-linear surface over a plane)."""
+    t = tris[(label[tris] == k).any(axis=1)]
+    a, b, c = x[t[:, 0]], x[t[:, 1]], x[t[:, 2]]
+    area = 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+    return float((np.maximum(area, 0.0) * (a[:, 2] + b[:, 2] + c[:, 2]) / 3.0).sum())
