@@ -225,11 +225,9 @@ def test_subprocess_user_mistake_has_no_traceback():
     assert_user_error(proc.returncode, proc.stdout, proc.stderr, "cloth.wetness")
 
 
-# --- known bugs (strict xfail: these start failing once the bug is fixed; then drop the marker) -------
+# --- regressions: bugs found while writing these tests, now fixed -------
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="cli.py cmd_run checks --seconds only after creating --out and building the model")
 def test_bad_seconds_creates_no_output_folder(capsys, tmp_path):
     """--seconds -1 with --out is rejected before the output folder is created."""
     out_dir = tmp_path / "should_not_exist"
@@ -239,8 +237,6 @@ def test_bad_seconds_creates_no_output_folder(capsys, tmp_path):
     assert not out_dir.exists()
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError,
-                   reason="cli.py csv_text writes an empty file (no header) when no step was taken")
 def test_zero_seconds_still_writes_a_csv_header(capsys, tmp_path):
     """--seconds 0 --out writes a timeseries.csv that has at least the header."""
     rc, out, err = cli(capsys, "run", "one_pinch", "--seconds", "0", "--set", "cloth.resolution=6",
@@ -251,16 +247,12 @@ def test_zero_seconds_still_writes_a_csv_header(capsys, tmp_path):
     assert "t_s" in header  # header is None (TypeError) for an empty file
 
 
-@pytest.mark.xfail(strict=True, raises=OverflowError,
-                   reason="scene.py _check: float() of a huge TOML integer raises OverflowError, a traceback")
 def test_huge_integer_value_is_a_user_error(capsys):
     """--set cloth.wetness=<400-digit integer> exits 2 instead of crashing."""
     rc, out, err = cli(capsys, "run", "one_pinch", "--set", "cloth.wetness=1" + "0" * 400)
     assert_user_error(rc, out, err, "cloth.wetness")
 
 
-@pytest.mark.xfail(strict=True, raises=UnicodeDecodeError,
-                   reason="scene.py load_scene: a scene file that is not UTF-8 raises UnicodeDecodeError, a traceback")
 def test_binary_scene_file_is_a_user_error(capsys, tmp_path):
     """`wetcloth run FILE` on a file that is not UTF-8 text exits 2 instead of crashing."""
     path = tmp_path / "binary.toml"

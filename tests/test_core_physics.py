@@ -88,7 +88,7 @@ def test_symplectic_euler_without_damping_keeps_energy_bounded():
                    cloth__resolution=8, cloth__air_drag_kg_m2_s=0.0, cloth__damping_s=0.0,
                    solver__integrator="symplectic")
     m = sim.model
-    springs = Springs(m.springs, m.rest_length_m, m.stiffness_n_m, m.damping_n_s_m, m.n_points)
+    springs = Springs.from_model(m)
     e0 = observables.total_energy_j(m, sim.state, springs)
     energies, kinetic = [], []
     substeps = 0
@@ -105,11 +105,14 @@ def test_symplectic_euler_without_damping_keeps_energy_bounded():
 
 def test_implicit_euler_converges_at_first_order():
     """Implicit Euler's global error is O(dt): a cloth hanging from two corners, positions at
-    t = 0.2 s against a dt = 1/16 ms reference; halving dt halves the error (ratio 1.6 to 2.4)."""
+    t = 0.2 s against a dt = 1/16 ms reference; halving dt halves the error (ratio 1.6 to 2.4).
+    Tension-only springs, whose Hessian the solver uses exactly: the (explicit) buckling part
+    of compressed springs is not smooth enough to show the asymptotic rate at these steps."""
 
     def run(dt):
         sim = make_sim(None, object__kind="none", pull__points=[[0.0, 1.0], [1.0, 1.0]], pull__height_m=0.0,
-                       cloth__resolution=8, solver__integrator="implicit", solver__dt_s=dt, solver__cg_tolerance=1e-10)
+                       cloth__resolution=8, cloth__compression_ratio=0.0, solver__integrator="implicit", solver__dt_s=dt,
+                       solver__cg_tolerance=1e-10)
         sim.advance(0.2, record=False)
         return sim.state.x.copy()
 

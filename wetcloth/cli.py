@@ -63,6 +63,8 @@ def _json_safe(d: dict) -> dict:
 
 def cmd_run(args) -> int:
     scene = load_scene(args.scene, args.set)
+    if args.seconds is not None and not (math.isfinite(args.seconds) and 0 <= args.seconds <= 1e5):
+        raise UserError(f"--seconds {args.seconds!r} is not allowed: expected a number of seconds in [0, 100000]")
     out_dir = None
     if args.out:
         out_dir = Path(args.out)
@@ -76,8 +78,6 @@ def cmd_run(args) -> int:
 
     sim = Simulation(build_model(scene))
     seconds = args.seconds if args.seconds is not None else sim.default_duration_s()
-    if not (math.isfinite(seconds) and 0 <= seconds <= 1e5):
-        raise UserError(f"--seconds {args.seconds!r} is not allowed: expected a number of seconds in [0, 100000]")
     last = [time.perf_counter()]
 
     def progress(t_s):
@@ -86,7 +86,8 @@ def cmd_run(args) -> int:
             print(f"t = {t_s:.3f} / {seconds:.3f} s", file=sys.stderr, flush=True)
             last[0] = now
 
-    rows = sim.advance(seconds, record=out_dir is not None, progress=progress)
+    # A run shorter than one frame still gets a row: the state it ends in.
+    rows = sim.advance(seconds, record=out_dir is not None, progress=progress) or [sim.summary()]
     summary = sim.summary()
     if out_dir is not None:
         _atomic_write(out_dir / "timeseries.csv", csv_text(rows))

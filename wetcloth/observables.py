@@ -22,13 +22,9 @@ def kinetic_energy_j(model, state) -> float:
     return float(0.5 * (model.mass_kg * (state.v * state.v).sum(axis=1)).sum())
 
 
-def _springs(model) -> Springs:
-    return Springs(model.springs, model.rest_length_m, model.stiffness_n_m, model.damping_n_s_m, model.n_points)
-
-
 def elastic_energy_j(model, state, springs: Springs | None = None) -> float:
     """Spring plus bending energy."""
-    s = springs or _springs(model)
+    s = springs or Springs.from_model(model)
     return s.energy_j(state.x) + (bending_energy_j(model.bending, state.x) if model.has("bending") else 0.0)
 
 

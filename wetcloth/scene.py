@@ -57,6 +57,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "wetness": _f(0.0, 0.0, 1.0, "0 dry to 1 soaked"),
         "areal_density_kg_m2": _f(0.15, 0.0, 10.0, "dry mass per area", lo_open=True),
         "stretch_stiffness_n_m": _f(1000.0, 0.0, 1e6, "membrane stretch stiffness (structural springs)", lo_open=True),
+        "compression_ratio": _f(0.3, 0.0, 1.0, "spring stiffness in compression relative to stretch (fabric buckles)"),
         "shear_stiffness_n_m": _f(100.0, 0.0, 1e6, "membrane stiffness of the diagonal (shear) springs"),
         "bending_rigidity_nm": _f(5e-6, 0.0, 1.0, "dry bending rigidity B, energy B/2 * curvature^2 per area"),
         "damping_s": _f(2e-5, 0.0, 1.0, "stiffness-proportional damping time of the springs (c = damping_s * k)"),
@@ -150,7 +151,10 @@ def _check(name: str, key: Key, value: Any) -> Any:
     if key.kind == "float":
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise fail()
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise fail() from None
         if math.isnan(value) or value > key.hi or value < key.lo or (key.lo_open and value <= key.lo):
             raise fail()
         if math.isinf(value) and not math.isinf(key.hi):
@@ -170,7 +174,11 @@ def _check(name: str, key: Key, value: Any) -> Any:
         return value
     if key.kind == "vec3":
         ok = isinstance(value, list) and len(value) == 3
-        ok = ok and all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in value)
+        ok = ok and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in value)
+        try:
+            ok = ok and all(math.isfinite(float(c)) for c in value)
+        except OverflowError:
+            ok = False
         if not ok:
             raise fail()
         return [float(c) for c in value]
@@ -284,9 +292,11 @@ def load_scene(name_or_path: str | Path | None = None, overrides: dict[str, Any]
         path = scene_path(name_or_path)
         source = str(path.name)
         try:
-            raw = tomllib.loads(path.read_text())
+            raw = tomllib.loads(path.read_text(encoding="utf-8"))
         except tomllib.TOMLDecodeError as e:
             raise SceneError(f"{path}: not valid TOML: {e}") from None
+        except (OSError, UnicodeDecodeError) as e:
+            raise SceneError(f"{path}: cannot read the scene file: {e}") from None
         base_dir = path.parent
     items: list[tuple[str, str, Any]] = []
     if isinstance(overrides, dict):
@@ -297,13 +307,15 @@ def load_scene(name_or_path: str | Path | None = None, overrides: dict[str, Any]
             items.append((sec, key, value))
     else:
         items = [parse_override(t) for t in overrides or []]
+    file_object = raw.get("object", {})
+    file_kind = file_object.get("kind", SCHEMA["object"]["kind"].default) if isinstance(file_object, dict) else None
+    if any(sec == "object" and key == "kind" and value != file_kind for sec, key, value in items):
+        # Switching the object kind drops the file's keys for its old kind (not the overrides).
+        raw["object"] = {}
     for sec, key, value in items:
         table = raw.setdefault(sec, {})
         if not isinstance(table, dict):
             raise SceneError(f"{source}: [{sec}] must be a table")
-        if sec == "object" and key == "kind" and table.get("kind") != value:
-            # Switching the object kind drops the previous kind's own keys.
-            raw[sec] = table = {}
         table[key] = value
     scene = validate(raw, source)
     scene["_dir"] = str(base_dir)

@@ -33,8 +33,7 @@ class Forces:
 
     def __init__(self, model):
         self.m = model
-        self.springs = Springs(model.springs, model.rest_length_m, model.stiffness_n_m, model.damping_n_s_m,
-                               model.n_points)
+        self.springs = Springs.from_model(model)
         self.air = AirPockets(model) if model.has("air") else None
         self.free = ~np.asarray(model.pinned)
         self.f = np.zeros((model.n_points, 3))

@@ -45,6 +45,17 @@ class Solver:
         self._step(state_out, control, dt)
         state_out.t_s += dt
         state_out.steps += 1
+        self._observe(state_out)
+
+    def _observe(self, state) -> None:
+        """Bring the contact flags and the pockets' volume and pressure up to the final positions.
+
+        The air carried over is unchanged (no time passes), so a state's observables
+        all describe the same instant: P V = K holds for the positions it reports.
+        """
+        if self.forces.air is not None:
+            d, n = self.contact_geometry(state)
+            self.forces.air.update(state, state.x, d, n, 0.0)
 
     def _step(self, state, control, dt_s: float) -> None:
         raise NotImplementedError

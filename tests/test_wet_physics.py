@@ -1,0 +1,191 @@
+"""Wet physics: adhesion, sealed air pockets under Boyle's law, entry pressure, leakage."""
+
+import math
+
+import numpy as np
+import pytest
+
+from wetcloth import observables
+
+from conftest import INTEGRATORS, make_sim, pocket_volume_from_mesh
+
+P_O = 101325.0
+G = 9.8
+
+
+def test_boyle_pv_equals_k_in_every_sealed_pocket_at_every_step():
+    """Boyle (thesis eq. 3.8): with no leak, every sealed pocket has P V = K at every step, V computed
+    here from the mesh (relative tolerance 1e-9), and the air K = P_o V0 of the 400 cm^3 pocket is
+    conserved while the cloth is lifted and the pocket changes shape (relative 1e-9)."""
+    sim = make_sim("thesis_one_pinch_400cm3", cloth__resolution=12, pull__speed_m_s=0.2, solver__integrator="symplectic")
+    K0 = observables.air_amount_pa_m3(sim.model, sim.state)
+    assert K0 == pytest.approx(P_O * 400e-6, rel=1e-9)
+    tris = np.asarray(sim.model.triangles)
+    volumes = []
+    for _ in range(150):
+        sim.step()
+        st = sim.state
+        for k in np.flatnonzero(st.pocket_sealed):
+            V = pocket_volume_from_mesh(st.x, tris, st.pocket_label, k)
+            floor = sim.model.floor_film_m * 1e-3  # any pocket here is far above its volume floor
+            assert V > floor
+            assert st.pocket_pressure_pa[k] * V == pytest.approx(st.pocket_air_pa_m3[k], rel=1e-9)
+        assert st.pocket_sealed.sum() == 1
+        assert observables.air_amount_pa_m3(sim.model, st) == pytest.approx(K0, rel=1e-9)
+        volumes.append(observables.gap_volume_m3(sim.model, st))
+    assert np.ptp(volumes) > 1e-7  # the volume really changed (by more than 0.1 cm^3)
+
+
+def _piston(v0_cm3, integrator, lift_m=0.005, **extra):
+    """Sealed piston: the rim held on the table, every interior point lifted as one rigid piece."""
+    n = 12
+    size = 0.30
+    h = size / (n - 1)
+    sim = make_sim(None, cloth__resolution=n, cloth__wetness=1.0, cloth__stretch_stiffness_n_m=1e-3,
+                   cloth__shear_stiffness_n_m=0.0, cloth__bending_rigidity_nm=0.0, air__initial_volume_cm3=v0_cm3,
+                   pull__points=[[0.5, 0.5]], pull__shape="square", pull__radius_m=size / 2 - h / 2,
+                   pull__hold_edge=True, pull__speed_m_s=0.05, solver__integrator=integrator, **extra)
+    pinch = sim.model.pinches[0]
+    assert len(pinch.indices) == (n - 2) ** 2
+    sim.control.pull_height_m = pinch.start_height_m + lift_m
+    return sim
+
+
+def _piston_area_m2(model) -> float:
+    """Area the piston sweeps: each triangle's area projected on the table times the share of its
+    corners that are lifted (the prism volume is linear in the corner heights)."""
+    x, t = np.asarray(model.x_start), np.asarray(model.triangles)
+    area = 0.5 * np.cross(x[t[:, 1]] - x[t[:, 0]], x[t[:, 2]] - x[t[:, 0]])[:, 2]
+    lifted = ~np.asarray(model.boundary)
+    return float((area * lifted[t].sum(axis=1) / 3.0).sum())
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+@pytest.mark.parametrize("v0_cm3", [0.0, 100.0, 400.0])
+def test_sealed_piston_pull_force(v0_cm3, integrator):
+    """The force to lift a sealed patch: a rim held on the table and an interior lifted rigidly by
+    h = 5 mm trap V0 + A h; the pull equals A (P_o - P_o V0 / (V0 + A h)) plus the weight, within
+    0.5% (the springs are made negligibly soft: 1e-3 N/m)."""
+    lift = 0.005
+    sim = _piston(v0_cm3, integrator, lift)
+    sim.advance(lift / 0.05 + 0.05, record=False)
+    A = _piston_area_m2(sim.model)
+    V0 = v0_cm3 * 1e-6
+    P = P_O * V0 / (V0 + A * lift)
+    weight = float(np.asarray(sim.model.mass_kg)[sim.model.pinches[0].indices].sum()) * G
+    assert observables.gap_volume_m3(sim.model, sim.state) == pytest.approx(V0 + A * lift, rel=1e-6)
+    assert observables.pocket_pressure_pa(sim.model, sim.state) == pytest.approx(P, rel=1e-6, abs=1e-6)
+    assert observables.pull_force_n(sim.model, sim.state) == pytest.approx(A * (P_O - P) + weight, rel=0.005)
+
+
+def test_leak_relaxes_pressure_monotonically_toward_atmosphere():
+    """Leakage dK/dt = P_o C (P_o - P): in a rigid sealed piston (fixed V) the pressure rises
+    monotonically toward P_o as P_o - (P_o - P_1) exp(-P_o C t / V), within 2%."""
+    C = 2e-10
+    sim = _piston(100.0, "implicit", 0.005, air__leak_conductance=C)
+    sim.advance(0.11, record=False)  # lifted and held
+    V = observables.gap_volume_m3(sim.model, sim.state)
+    p1, t1 = observables.pocket_pressure_pa(sim.model, sim.state), sim.state.t_s
+    pressures = []
+    for _ in range(100):
+        sim.advance(0.005, record=False)
+        pressures.append(observables.pocket_pressure_pa(sim.model, sim.state))
+    assert np.all(np.diff(pressures) > 0)
+    t = sim.state.t_s - t1
+    expected = P_O - (P_O - p1) * math.exp(-P_O * C * t / V)
+    assert P_O - pressures[-1] == pytest.approx(P_O - expected, rel=0.02)
+    assert pressures[-1] < P_O
+
+
+def _centre_pull(**kw):
+    sim = make_sim("thesis_one_pinch_0cm3", cloth__resolution=20, pull__speed_m_s=0.1, **kw)
+    sim.advance(0.5 + 0.15, record=False)
+    assert sim.finite
+    return sim.summary()
+
+
+def test_thesis_claims_at_five_cm_centre_pull():
+    """Thesis ch. 4, sealed model, 5 cm centre pull: the lifted area is largest dry, smaller wet with
+    400 cm^3, smallest wet with 0 cm^3; the pocket pressure is lowest and the pull force largest
+    with 0 cm^3 (the 400 cm^3 pocket is still sealed)."""
+    dry = _centre_pull(cloth__wetness=0.0)
+    air = _centre_pull(air__initial_volume_cm3=400.0)
+    vac = _centre_pull()
+    assert air["sealed_pockets"] >= 1 and vac["sealed_pockets"] >= 1
+    assert dry["lifted_area_cm2"] > air["lifted_area_cm2"] > vac["lifted_area_cm2"]
+    assert vac["pocket_pressure_pa"] < air["pocket_pressure_pa"]
+    assert vac["pocket_pressure_pa"] < 0.1 * P_O  # a near vacuum
+    assert vac["pull_force_n"] > air["pull_force_n"] > dry["pull_force_n"]
+
+
+def test_entry_pressure_caps_suction_and_lowers_the_pull():
+    """Capillary entry pressure: with p_entry = 5 kPa, P_o - P stays at or below 5 kPa (relative
+    1e-9) at every step, and the pull force is below the sealed model's."""
+    sealed = _centre_pull()
+    sim = make_sim("real_one_pinch_0cm3", cloth__resolution=20, pull__speed_m_s=0.1)
+    suction = []
+    for _ in range(650):
+        sim.step()
+        suction.append(P_O - observables.pocket_pressure_pa(sim.model, sim.state))
+        assert suction[-1] <= 5000.0 * (1 + 1e-9)
+    capped = sim.summary()
+    assert capped["sealed_pockets"] >= 1
+    assert max(suction) == pytest.approx(5000.0, rel=1e-6)  # the cap was reached: air broke in
+    assert capped["pull_force_n"] < 0.5 * sealed["pull_force_n"]
+
+
+def test_corner_pull_opens_the_pocket():
+    """A pocket that reaches a lifted point on the free edge is open: pulling a corner of a soaked
+    cloth up 3 cm leaves no sealed pocket under it and atmospheric pressure."""
+    sim = make_sim("thesis_one_pinch_0cm3", cloth__resolution=16, pull__points=[[0.0, 0.0]], pull__height_m=0.03,
+                   pull__speed_m_s=0.1)
+    sim.advance(0.5, record=False)
+    s = sim.summary()
+    assert s["lifted_area_cm2"] > 5.0
+    assert s["sealed_pockets"] == 0
+    assert s["pocket_pressure_pa"] == P_O
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+def test_wet_cloth_clings_to_a_vertical_wall_and_dry_slides(integrator):
+    """Adhesion (thesis eq. 3.6) adds to the normal force: on a vertical wall a soaked cloth moves
+    less than 1 mm in 1 s; a dry one (no normal force, no friction) falls at g, over 4 m in 1 s... the
+    distance is g t^2 / 2 within 2%."""
+    wet = make_sim("wall_wet", cloth__resolution=10, solver__integrator=integrator)
+    dry = make_sim("wall_dry", cloth__resolution=10, cloth__air_drag_kg_m2_s=0.0, solver__integrator=integrator)
+    for sim in (wet, dry):
+        sim.advance(1.0, record=False)
+    move = lambda s: float(np.abs(s.state.x - s.model.x_start).max())
+    assert move(wet) < 1e-3
+    assert move(dry) == pytest.approx(0.5 * G * dry.state.t_s**2, rel=0.02)
+
+
+def test_dry_scene_models_no_adhesion_and_no_air():
+    """Only the physics a scene needs: a dry scene's active effects exclude adhesion and air, a wet
+    one includes both."""
+    dry = make_sim("dry_one_pinch", cloth__resolution=6).model
+    wet = make_sim("thesis_one_pinch_0cm3", cloth__resolution=6).model
+    assert "adhesion" not in dry.effects and "air" not in dry.effects
+    assert {"adhesion", "air"} <= set(wet.effects)
+    assert make_sim("dry_one_pinch", cloth__resolution=6).solver.forces.air is None
+
+
+CORNERS = [(w, a, h) for w in (0.0, 1.0) for a in (0.0, 2000.0) for h in (0.0, 0.30)]
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+@pytest.mark.parametrize("wetness,air_cm3,height_m", CORNERS)
+def test_parameter_box_corners_stay_finite_and_bounded(wetness, air_cm3, height_m, integrator):
+    """Stability at the extremes (resolution 10): every corner of wetness {0, 1} x trapped air
+    {0, 2000 cm^3} x pull height {0, 0.30 m} stays finite, inside the table by less than 1 mm,
+    below 1 m, and the pinch reaches its height."""
+    sim = make_sim("thesis_one_pinch_0cm3", cloth__resolution=10, cloth__wetness=wetness,
+                   air__initial_volume_cm3=air_cm3, pull__height_m=height_m, pull__speed_m_s=1.0,
+                   solver__integrator=integrator)
+    sim.advance(0.6, record=False)
+    s = sim.summary()
+    assert s["finite"]
+    assert s["min_height_m"] > -1e-3
+    assert s["max_height_m"] < 1.0
+    assert s["pull_height_m"] == pytest.approx(height_m, abs=1e-9)
+    assert s["pocket_pressure_pa"] >= 0 and math.isfinite(s["pull_force_n"])
