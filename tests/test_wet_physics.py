@@ -179,10 +179,35 @@ def test_parameter_box_corners_stay_finite_and_bounded(wetness, air_cm3, height_
     """Stability at the extremes (resolution 10): every corner of wetness {0, 1} x trapped air
     {0, 2000 cm^3} x pull height {0, 0.30 m} stays finite, inside the table by less than 1 mm,
     below 1 m, and the pinch reaches its height."""
-    sim = make_sim("thesis_one_pinch_0cm3", cloth__resolution=10, cloth__wetness=wetness,
-                   air__initial_volume_cm3=air_cm3, pull__height_m=height_m, pull__speed_m_s=1.0,
+    _box_corner(10, wetness, air_cm3, height_m, integrator, speed_m_s=1.0, seconds=0.6)
+
+
+FINE_CORNERS = [(1.0, 0.0, 0.30), (1.0, 2000.0, 0.30), (1.0, 2000.0, 0.0), (0.0, 0.0, 0.30)]
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+@pytest.mark.parametrize("wetness,air_cm3,height_m", FINE_CORNERS)
+def test_parameter_box_at_the_finest_grid(wetness, air_cm3, height_m, integrator):
+    """Stability at the finest grid (50 x 50, the thesis's 2500 points): the harshest corners (the
+    tallest pull wet and dry, the most trapped air squeezed flat) stay finite and bounded while
+    the pinch rises at 3 m/s to its height. The full 16-corner box at 50 x 50 runs with
+    `pytest -m slow` (about 20 minutes on two cores)."""
+    _box_corner(50, wetness, air_cm3, height_m, integrator, speed_m_s=3.0, seconds=0.15)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+@pytest.mark.parametrize("wetness,air_cm3,height_m", CORNERS)
+def test_parameter_box_corners_at_the_finest_grid_full(wetness, air_cm3, height_m, integrator):
+    """Every corner of the parameter box at 50 x 50 stays finite and bounded."""
+    _box_corner(50, wetness, air_cm3, height_m, integrator, speed_m_s=1.0, seconds=0.5)
+
+
+def _box_corner(resolution, wetness, air_cm3, height_m, integrator, speed_m_s, seconds):
+    sim = make_sim("thesis_one_pinch_0cm3", cloth__resolution=resolution, cloth__wetness=wetness,
+                   air__initial_volume_cm3=air_cm3, pull__height_m=height_m, pull__speed_m_s=speed_m_s,
                    solver__integrator=integrator)
-    sim.advance(0.6, record=False)
+    sim.advance(seconds, record=False)
     s = sim.summary()
     assert s["finite"]
     assert s["min_height_m"] > -1e-3
