@@ -132,3 +132,20 @@ def test_drape_ends_outside_the_object(scene, integrator):
     assert sim.finite
     assert d.min() > -1e-4
     assert sim.summary()["min_height_m"] < -0.02  # it really draped over the side
+
+
+SCENES = sorted(p.stem for p in __import__("wetcloth.scene", fromlist=["SCENES_DIR"]).SCENES_DIR.glob("*.toml"))
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+@pytest.mark.parametrize("scene", SCENES)
+def test_every_shipped_scene_is_stable_with_default_settings(scene, integrator):
+    """Each integrator's default step is stable on every shipped scene: 0.1 s at the scene's own
+    resolution stays finite, outside the object by 1 mm, and below 1 m."""
+    sim = make_sim(scene, solver__integrator=integrator)
+    sim.advance(0.1, record=False)
+    s = sim.summary()
+    assert s["finite"]
+    if sim.model.has("contact"):
+        assert float(sim.model.collider.query(sim.state.x)[0].min()) > -1e-3
+    assert s["max_height_m"] < 1.0

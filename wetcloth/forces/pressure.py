@@ -60,7 +60,6 @@ class AirPockets:
         self.P_o = model.atmospheric_pressure_pa
         self._cached_touching = None
         self._comp = None
-        self.tri_flat = self.tris.ravel()
         # Outputs of the last update, read by the force and the implicit solver.
         self.point_scale = np.zeros(self.N)  # (N,) sum over pocket triangles of (P - P_o) A_T / 3
         self.grad_label = np.full(self.N, -1, np.int64)  # pocket whose volume gradient a point carries
@@ -79,32 +78,38 @@ class AirPockets:
         return label, len(ids)
 
     def _labels(self, touching: np.ndarray) -> tuple[np.ndarray, int]:
-        # Relabel only when the touching/lifted classification changed.
+        """Pocket labels and the triangles over pockets, recomputed only when the
+        touching/lifted classification changed (most steps it does not)."""
         if self._cached_touching is None or not np.array_equal(self._cached_touching, touching):
             self._cached_touching = touching.copy()
-            self._comp = self._components(~touching)
+            label, M = self._components(~touching)
+            tri_label = label[self.tris].max(axis=1)  # lifted corners of a triangle share one pocket
+            inside = np.flatnonzero(tri_label >= 0)
+            self.pocket_tris = self.tris[inside]
+            self.pocket_tri_label = tri_label[inside]
+            self.pocket_tri_flat = self.pocket_tris.ravel()
+            self._comp = (label, M)
         return self._comp
 
     # -- per step -----------------------------------------------------------
-    def _measure(self, x, d, n, label, M):
-        area_t, vol_t = prism_terms(x, self.tris, np.maximum(d, 0.0), n)
-        tri_label = label[self.tris].max(axis=1)
-        inp = tri_label >= 0
-        vol = np.bincount(tri_label[inp], weights=vol_t[inp], minlength=M)
-        area = np.bincount(tri_label[inp], weights=area_t[inp], minlength=M)
-        return vol, area, area_t, tri_label
+    def _measure(self, x, d, n, M):
+        """Volume and projected area per pocket; prism terms only over the pockets' triangles."""
+        area_t, vol_t = prism_terms(x, self.pocket_tris, np.maximum(d, 0.0), n)
+        vol = np.bincount(self.pocket_tri_label, weights=vol_t, minlength=M)
+        area = np.bincount(self.pocket_tri_label, weights=area_t, minlength=M)
+        return vol, area, area_t
 
     def initialise(self, state) -> None:
         """Seal the air of the starting shape: every sealed pocket holds P_o V."""
         d, n = self.m.collider.query(state.x)
         label, M = self._labels(state.touching)
-        vol, area, area_t, tri_label = self._measure(state.x, d, n, label, M)
-        self._finish(state, n, label, vol, area, self.P_o * vol, 0.0, area_t, tri_label)
+        vol, area, area_t = self._measure(state.x, d, n, M)
+        self._finish(state, n, label, vol, area, self.P_o * vol, 0.0, area_t)
 
     def update(self, state, x: np.ndarray, d: np.ndarray, n: np.ndarray, dt_s: float) -> None:
         """Relabel pockets, carry their air over from the last step, and set pressures and forces."""
         label, M = self._labels(state.touching)
-        vol, area, area_t, tri_label = self._measure(x, d, n, label, M)
+        vol, area, area_t = self._measure(x, d, n, M)
         old_label, old_K = state.pocket_label, state.pocket_air_pa_m3
         K = np.zeros(M)
         both = (old_label >= 0) & (label >= 0)
@@ -117,9 +122,9 @@ class AirPockets:
             cnt = np.bincount(o, minlength=len(old_K))
             frac = np.where(share_den[o] > 0, vol[w] / np.where(share_den[o] > 0, share_den[o], 1.0), 1.0 / cnt[o])
             K = np.bincount(w, weights=old_K[o] * frac, minlength=M)
-        self._finish(state, n, label, vol, area, K, dt_s, area_t, tri_label)
+        self._finish(state, n, label, vol, area, K, dt_s, area_t)
 
-    def _finish(self, state, n, label, vol, area, K, dt_s, area_t, tri_label):
+    def _finish(self, state, n, label, vol, area, K, dt_s, area_t):
         m = self.m
         open_ = np.zeros(len(vol), bool)
         edge_lifted = self.boundary & (label >= 0)
@@ -146,14 +151,13 @@ class AirPockets:
         dp_point[has] = P[label[has]] - self.P_o
         state.point_dp_pa = dp_point
         # Force scale per point: sum over its pocket triangles of (P - P_o) A_T / 3.
-        in_pocket = tri_label >= 0
-        dp_t = np.append(P, self.P_o)[tri_label] - self.P_o  # label -1 picks P_o: no force
-        self.point_scale = np.bincount(self.tri_flat, weights=np.repeat(dp_t * area_t / 3.0, 3), minlength=self.N)
+        tri_label, flat = self.pocket_tri_label, self.pocket_tri_flat
+        dp_t = P[tri_label] - self.P_o
+        self.point_scale = np.bincount(flat, weights=np.repeat(dp_t * area_t / 3.0, 3), minlength=self.N)
         # Volume gradient for the implicit solver's rank-one term of each sealed pocket.
-        grad_area = np.bincount(self.tri_flat, weights=np.repeat(np.where(in_pocket, area_t / 3.0, 0.0), 3),
-                                minlength=self.N)
+        grad_area = np.bincount(flat, weights=np.repeat(area_t / 3.0, 3), minlength=self.N)
         glabel = np.full(self.N, -1, np.int64)
-        np.maximum.at(glabel, self.tri_flat, np.repeat(tri_label, 3))
+        np.maximum.at(glabel, flat, np.repeat(tri_label, 3))
         self.grad_label = np.where(grad_area > 0, glabel, -1)
         self.grad = grad_area[:, None] * n
         # dP/dV = -K / V^2 while the volume is above its floor; zero on the floor.
