@@ -82,7 +82,7 @@ def cmd_run(args) -> int:
 
     def progress(t_s):
         now = time.perf_counter()
-        if args.progress and now - last[0] > 2.0:
+        if (args.progress or sys.stderr.isatty()) and now - last[0] > 2.0:
             print(f"t = {t_s:.3f} / {seconds:.3f} s", file=sys.stderr, flush=True)
             last[0] = now
 
@@ -126,7 +126,7 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene key, value in TOML syntax (e.g. pull.points=[[0.5,0.5]]); repeatable")
     r.add_argument("--out", help="folder for timeseries.csv, final.obj and summary.json")
-    r.add_argument("--progress", action="store_true", help="print progress to stderr every 2 s")
+    r.add_argument("--progress", action="store_true", help="print progress to stderr every 2 s (always on in a terminal)")
     r.set_defaults(func=cmd_run)
     s = sub.add_parser("scenes", help="list the built-in scenes")
     s.add_argument("--keys", action="store_true", help="list every scene key with its default and range")

@@ -109,24 +109,22 @@ def _place(collider: Collider, size_m: float, uv: np.ndarray, gap_m: float) -> t
     return x, origin
 
 
-def _dome(model_like: dict, x: np.ndarray, tris: np.ndarray, uv: np.ndarray, collider: Collider, volume_m3: float):
+def _dome(area_m2: float, x: np.ndarray, tris: np.ndarray, uv: np.ndarray, collider: Collider, volume_m3: float):
     """Raise the interior as a low dome whose gap volume (thesis eq. 3.10) is ``volume_m3``."""
     from .forces.pressure import prism_volume
 
     shape = np.sin(np.pi * uv[:, 0]) * np.sin(np.pi * uv[:, 1])
     up = collider.up
-    height = 0.0
     # The prism volume is linear in the dome height over a plane; a few secant
     # steps make it exact over curved objects too.
     h_lo, v_lo = 0.0, prism_volume(x, tris, collider)
-    h_hi = volume_m3 / max(model_like["area"], 1e-12) / 0.4053
+    h_hi = volume_m3 / area_m2 / (2.0 / np.pi) ** 2  # the mean of sin(pi u) sin(pi v) is (2/pi)^2
     for _ in range(8):
         v_hi = prism_volume(x + h_hi * shape[:, None] * up, tris, collider)
         if abs(v_hi - volume_m3) <= 1e-9 * volume_m3 or v_hi == v_lo:
             break
         h_lo, h_hi, v_lo = h_hi, h_hi + (volume_m3 - v_hi) * (h_hi - h_lo) / (v_hi - v_lo), v_hi
-    height = h_hi
-    return x + height * shape[:, None] * up
+    return x + h_hi * shape[:, None] * up
 
 
 def build_model(scene: dict) -> Model:
@@ -150,7 +148,7 @@ def build_model(scene: dict) -> Model:
                              "(object.kind = 'none')")
         # The cloth starts as a low dome over that much air. A cloth too dry to seal
         # (below wet.sealing_threshold) lets it escape: the dome just falls.
-        x = _dome({"area": size * size}, x, tris, uv, collider, air["initial_volume_cm3"] * 1e-6)
+        x = _dome(size * size, x, tris, uv, collider, air["initial_volume_cm3"] * 1e-6)
 
     struct = cloth.structural_springs(n)
     shear = cloth.shear_springs(n)

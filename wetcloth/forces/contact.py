@@ -31,15 +31,26 @@ def resolve_contact(v: np.ndarray, d: np.ndarray, n: np.ndarray, free: np.ndarra
     if not hit.any():
         return dvn, hit
     v[hit] += dvn[hit, None] * n[hit]
-    vh, nh, dh = v[hit], n[hit], dvn[hit]
-    vt = vh - (vh * nh).sum(axis=1)[:, None] * nh
+    return dvn, apply_friction(v, n, hit, dvn, mu_static, mu_kinetic)
+
+
+def apply_friction(v: np.ndarray, n: np.ndarray, contact: np.ndarray, dvn: np.ndarray, mu_static: float,
+                   mu_kinetic: float) -> np.ndarray:
+    """Coulomb friction (eq. 3.5) on the tangential velocity of the contact points, in place.
+
+    ``dvn`` is the normal force as a velocity change, |F_N| dt / m. A point whose
+    tangential speed is within mu_s dvn stops (sticks); otherwise kinetic
+    friction removes mu_k dvn of it. Returns the mask of points that stuck.
+    """
+    vc, nc, dc = v[contact], n[contact], dvn[contact]
+    vt = vc - (vc * nc).sum(axis=1)[:, None] * nc
     speed = np.sqrt((vt * vt).sum(axis=1))
-    stick = speed <= mu_static * dh
-    scale = np.where(stick, 0.0, 1.0 - mu_kinetic * dh / np.maximum(speed, 1e-300))
-    v[hit] = vh - vt + np.maximum(scale, 0.0)[:, None] * vt
-    stuck = np.zeros_like(hit)
-    stuck[hit] = stick
-    return dvn, stuck
+    stick = speed <= mu_static * dc
+    scale = np.where(stick, 0.0, np.maximum(0.0, 1.0 - mu_kinetic * dc / np.maximum(speed, 1e-300)))
+    v[contact] = vc - (1.0 - scale)[:, None] * vt
+    stuck = np.zeros(len(v), bool)
+    stuck[contact] = stick
+    return stuck
 
 
 def project_out(collider, x: np.ndarray, v: np.ndarray, free: np.ndarray) -> None:

@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from ..forces.contact import apply_friction
 from .base import Solver
 
 FREE, NORMAL, FULL = 0, 1, 2
@@ -146,10 +147,10 @@ class ImplicitEuler(Solver):
             if not (release.any() or pen.any()):
                 break
             cand = (cand & ~release) | pen
-        self.dv_guess = dv
         v += dv
         if self.contact and cand.any():
-            state.sticking = self._friction(v, n, cand, fn, dt_s, mass)
+            # Coulomb friction with the eq. 3.4 normal force as a velocity change.
+            state.sticking = apply_friction(v, n, cand, fn * dt_s / mass, m.friction_static, m.friction_kinetic)
         else:
             state.sticking = np.zeros(m.n_points, bool)
         x += dt_s * v
@@ -170,22 +171,6 @@ class ImplicitEuler(Solver):
     @staticmethod
     def _contact_targets(z, v, n, v_land, cand) -> None:
         z[cand] = (v_land[cand] - (v[cand] * n[cand]).sum(axis=1))[:, None] * n[cand]
-
-    def _friction(self, v, n, contact, fn, dt_s, mass) -> np.ndarray:
-        """Coulomb friction on the contact points' velocities (eq. 3.5); returns the points that stuck.
-
-        Static: a point whose tangential velocity is within mu_s |F_N| dt / m of zero stops.
-        Kinetic: otherwise mu_k |F_N| dt / m of its tangential speed is removed.
-        """
-        m = self.model
-        dvn = np.where(contact, fn * dt_s / mass, 0.0)
-        vt = v - (v * n).sum(axis=1)[:, None] * n
-        speed = np.sqrt((vt * vt).sum(axis=1))
-        stick = contact & (speed <= m.friction_static * dvn)
-        scale = np.where(stick, 0.0, np.maximum(0.0, 1.0 - m.friction_kinetic * dvn / np.maximum(speed, 1e-300)))
-        scale = np.where(contact, scale, 1.0)
-        v -= (1.0 - scale)[:, None] * vt
-        return stick
 
     def _pcg(self, b, z, ctype, n, dt_s) -> np.ndarray:
         """Baraff & Witkin's modified preconditioned conjugate gradients with the constraint filter.
