@@ -65,6 +65,7 @@ class AirPockets:
         self.grad_label = np.full(self.N, -1, np.int64)  # pocket whose volume gradient a point carries
         self.grad = np.zeros((self.N, 3))  # dV/dx_i of that pocket
         self.stiffness = np.zeros(0)  # (M,) K / V^2 (>= 0), the rank-one stiffness of each sealed pocket
+        self.grad_points = np.zeros(0, np.int64)  # points that carry a volume gradient
 
     # -- topology ---------------------------------------------------------
     def _components(self, lifted: np.ndarray) -> tuple[np.ndarray, int]:
@@ -137,9 +138,12 @@ class AirPockets:
             # dK/dt = P_o C (P_o - K / V), taken implicitly: unconditionally stable and monotone.
             g = dt_s * self.P_o * m.leak_conductance_m3_s_pa
             K = np.where(sealed, (K + g * self.P_o) / (1.0 + g / v_eff), K)
+        capped = np.zeros(len(vol), bool)
         if np.isfinite(m.entry_pressure_pa):
             # Past the capillary entry pressure air breaks in until P_o - P = p_entry.
-            K = np.where(sealed, np.maximum(K, (self.P_o - m.entry_pressure_pa) * v_eff), K)
+            K_entry = (self.P_o - m.entry_pressure_pa) * v_eff
+            capped = sealed & (K <= K_entry)
+            K = np.where(capped, K_entry, K)
         P = np.where(sealed, K / v_eff, self.P_o)
         state.pocket_label = label
         state.pocket_air_pa_m3 = K
@@ -161,7 +165,9 @@ class AirPockets:
         self.grad_label = np.where(grad_area > 0, glabel, -1)
         self.grad = grad_area[:, None] * n
         # dP/dV = -K / V^2 while the volume is above its floor; zero on the floor.
-        self.stiffness = np.where(sealed & (vol > m.floor_film_m * area), K / v_eff**2, 0.0)
+        # Zero on the floor, and where the entry pressure holds P fixed while V grows.
+        self.stiffness = np.where(sealed & ~capped & (vol > m.floor_film_m * area), K / v_eff**2, 0.0)
+        self.grad_points = np.flatnonzero(self.grad_label >= 0)
 
     def add_forces(self, n: np.ndarray, f: np.ndarray) -> None:
         """F_i = (P - P_o) S_i n_i (thesis eq. 3.7 as the gradient of the gap volume)."""
@@ -171,7 +177,7 @@ class AirPockets:
         """Largest squared frequency of the pockets' rank-one stiffness, for the explicit step size."""
         if not len(self.stiffness) or not self.stiffness.any():
             return 0.0
-        has = self.grad_label >= 0
+        has = self.grad_points
         w = np.bincount(self.grad_label[has], weights=(self.grad[has] ** 2).sum(axis=1) / mass_kg[has],
                         minlength=len(self.stiffness))
         return float((self.stiffness * w).max())
@@ -180,7 +186,7 @@ class AirPockets:
         """out += scale * sum_k (K_k / V_k^2) g_k (g_k . p), the pockets' stiffness in the implicit system."""
         if not len(self.stiffness) or not self.stiffness.any():
             return
-        has = self.grad_label >= 0
+        has = self.grad_points
         lab = self.grad_label[has]
         gp = np.bincount(lab, weights=(self.grad[has] * p[has]).sum(axis=1), minlength=len(self.stiffness))
         out[has] += (scale * self.stiffness[lab] * gp[lab])[:, None] * self.grad[has]
