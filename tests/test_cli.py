@@ -19,7 +19,7 @@ REPO = Path(__file__).resolve().parent.parent
 SUMMARY_FIELDS = [
     "t_s", "steps", "wall_s", "n_points", "integrator", "dt_s", "finite", "kinetic_energy_j", "min_height_m",
     "max_height_m", "lifted_area_cm2", "contact_area_cm2", "pull_height_m", "pull_force_n", "gap_volume_cm3",
-    "pocket_pressure_pa", "sealed_pockets", "air_amount_pa_m3",
+    "pocket_pressure_pa", "sealed_pockets", "air_amount_pa_m3", "max_stretch_pct",
 ]
 
 FAST = ["--set", "cloth.resolution=8"]
@@ -259,3 +259,23 @@ def test_binary_scene_file_is_a_user_error(capsys, tmp_path):
     path.write_bytes(b"\x80\xff\x00")
     rc, out, err = cli(capsys, "run", str(path))
     assert_user_error(rc, out, err, "binary.toml")
+
+
+def test_too_few_substeps_is_a_clear_error_not_a_blow_up(capsys):
+    """A symplectic step that would need more stable substeps than solver.max_substeps stops with
+    exit 2 and a message naming the key and the substeps needed, instead of running unstably."""
+    rc, out, err = cli(capsys, "run", "dry_one_pinch", "--seconds", "0.01", "--set", "cloth.resolution=8",
+                       "--set", "solver.integrator=symplectic", "--set", "solver.max_substeps=2")
+    assert_user_error(rc, out, err, "solver.max_substeps")
+    assert "substeps" in err
+
+
+def test_output_files_are_readable_by_others(capsys, tmp_path):
+    """Files written with --out get the usual permissions (not mkstemp's 0600)."""
+    umask = os.umask(0o022)
+    try:
+        rc, out, err = cli(capsys, "run", "one_pinch", "--seconds", "0.02", *FAST, "--out", str(tmp_path))
+    finally:
+        os.umask(umask)
+    assert rc == 0, err
+    assert (tmp_path / "summary.json").stat().st_mode & 0o777 == 0o644

@@ -421,3 +421,9 @@ def test_scene_file_that_is_not_utf8(tmp_path):
     path.write_bytes(b"[cloth]\nwetness = 0.5 # \x80\xff\n")
     with pytest.raises(SceneError, match="binary.toml"):
         load_scene(path)
+
+
+def test_bare_word_override_may_be_a_file_name():
+    """--set object.path=bowl_bump.obj (no quotes) is taken as the string it plainly is."""
+    scene = load_scene("mesh_drape", ["object.path=bowl_bump.obj"])
+    assert scene["object"]["path"] == "bowl_bump.obj"

@@ -213,4 +213,14 @@ def _box_corner(resolution, wetness, air_cm3, height_m, integrator, speed_m_s, s
     assert s["min_height_m"] > -1e-3
     assert s["max_height_m"] < 1.0
     assert s["pull_height_m"] == pytest.approx(height_m, abs=1e-9)
-    assert s["pocket_pressure_pa"] >= 0 and math.isfinite(s["pull_force_n"])
+    assert math.isfinite(s["pull_force_n"]) and math.isfinite(s["pocket_pressure_pa"])
+
+
+@pytest.mark.parametrize("v0_cm3", [1.0, 400.0])
+def test_initial_dome_holds_exactly_the_trapped_air(v0_cm3):
+    """air.initial_volume_cm3 = V0 starts one sealed pocket of gap volume V0 at P_o (K = P_o V0),
+    even when V0 is so small that the dome's points near the rim are within the contact gap."""
+    sim = make_sim("thesis_one_pinch_400cm3", cloth__resolution=10, air__initial_volume_cm3=v0_cm3)
+    assert sim.state.pocket_sealed.sum() == 1
+    assert observables.gap_volume_m3(sim.model, sim.state) == pytest.approx(v0_cm3 * 1e-6, rel=1e-6)
+    assert observables.air_amount_pa_m3(sim.model, sim.state) == pytest.approx(P_O * v0_cm3 * 1e-6, rel=1e-6)

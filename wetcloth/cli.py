@@ -17,6 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from .scene import SceneError, describe_keys, list_scenes, load_scene
 from .simulation import Simulation
 
@@ -31,6 +33,9 @@ def _atomic_write(path: Path, text: str) -> None:
     try:
         with os.fdopen(fd, "w", newline="") as f:
             f.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; an output file is an ordinary file
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -87,12 +92,15 @@ def cmd_run(args) -> int:
             last[0] = now
 
     # A run shorter than one frame still gets a row: the state it ends in.
-    rows = sim.advance(seconds, record=out_dir is not None, progress=progress) or [sim.summary()]
+    with np.errstate(all="ignore"):  # a blow-up is reported once below, not as numpy warnings
+        rows = sim.advance(seconds, record=out_dir is not None, progress=progress) or [sim.summary()]
     summary = sim.summary()
     if out_dir is not None:
         _atomic_write(out_dir / "timeseries.csv", csv_text(rows))
         if sim.finite:
             _atomic_write(out_dir / "final.obj", obj_text(*sim.mesh()))
+        elif (out_dir / "final.obj").exists():
+            (out_dir / "final.obj").unlink()  # not a previous run's mesh beside this run's summary
         _atomic_write(out_dir / "summary.json", json.dumps(_json_safe(summary), indent=2) + "\n")
     if not summary["finite"]:
         print(f"wetcloth: the state became non-finite at t = {summary['t_s']:.4f} s; stopped there", file=sys.stderr)

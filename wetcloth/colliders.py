@@ -3,9 +3,9 @@
 Every collider answers ``query(x) -> (d, n)`` for an ``(N, 3)`` array of
 points: ``d`` the signed distance to the surface in metres (negative inside)
 and ``n`` the unit outward normal of the nearest surface point (the gradient
-of ``d``). ``top_z`` is the object's highest point under the cloth's centre,
-where the cloth is placed at the start, and ``up`` the direction the cloth is
-lifted along. All queries are vectorised; nothing allocates per point.
+of ``d``). ``frame`` gives where the cloth is placed at the start (its
+centre on the object's top: for a mesh, the top of its bounding box above
+the box's centre) and ``up`` the direction the cloth is lifted along. All queries are vectorised; nothing allocates per point.
 """
 
 from __future__ import annotations

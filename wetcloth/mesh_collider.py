@@ -80,9 +80,9 @@ _VERT_A, _VERT_B, _EDGE_AB, _VERT_C, _EDGE_AC, _EDGE_BC, _FACE = range(7)
 
 
 def _resolve(path: str | Path, scene_dir: str | Path) -> Path:
-    """The mesh file: an absolute path, else relative to the scene, else in assets/meshes."""
+    """The mesh file: an absolute path, else relative to the scene, the current folder, or assets/meshes."""
     p = Path(path).expanduser()
-    candidates = [p] if p.is_absolute() else [Path(scene_dir) / p, MESHES_DIR / p]
+    candidates = [p] if p.is_absolute() else [Path(scene_dir) / p, Path.cwd() / p, MESHES_DIR / p]
     for c in candidates:
         if c.is_file():
             return c
@@ -444,6 +444,15 @@ class MeshCollider(Collider):
     def query(self, x):
         """Signed distance (m, negative inside) and unit outward normal for (N, 3) points ``x`` (m)."""
         x = np.asarray(x, float)
+        ok = np.isfinite(x).all(axis=1)
+        if not ok.all():
+            # A blown-up state is reported by the caller, not turned into a k-d tree error here.
+            d = np.full(len(x), np.nan)
+            n = np.zeros_like(x)
+            n[:, 2] = 1.0
+            if ok.any():
+                d[ok], n[ok] = self.query(x[ok])
+            return d, n
         tri = self._search(x)
         dist2, diff, region = self._dist2(x, tri, with_region=True)
         dist = np.sqrt(dist2)

@@ -63,8 +63,6 @@ class Model:
     # pull
     pinches: tuple[Pinch, ...]
     pinned: np.ndarray  # (N,) bool: kinematic points (pinches, held edge)
-    hold_edge: bool
-    pull_speed_m_s: float
     pull_delay_s: float
     # wet physics
     wetness: float
@@ -171,7 +169,9 @@ def build_model(scene: dict) -> Model:
         dist = np.abs(offset).max(axis=1) if pull["shape"] == "square" else np.linalg.norm(offset, axis=1)
         idx = np.flatnonzero(dist <= pull["radius_m"] + 1e-12)
         if len(idx) == 0:
-            idx = np.array([int(dist.argmin())])
+            # Nothing within the radius: the nearest points, all of them when several tie
+            # (a centre pinch between grid points grabs the four around it).
+            idx = np.flatnonzero(dist <= dist.min() * (1 + 1e-9) + 1e-12)
         if pinned[idx].any():
             raise SceneError(f"pull.points: the pinch at [{u}, {v}] overlaps another pinch; move it or reduce pull.radius_m")
         pinned[idx] = True
@@ -238,8 +238,6 @@ def build_model(scene: dict) -> Model:
         lift_gap_m=con["lift_gap_m"],
         pinches=tuple(pinches),
         pinned=frozen(pinned),
-        hold_edge=pull["hold_edge"],
-        pull_speed_m_s=pull["speed_m_s"],
         pull_delay_s=pull["delay_s"],
         wetness=w,
         adhesion_pa=float(adhesion_pa),

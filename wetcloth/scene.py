@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -247,7 +248,7 @@ def parse_override(text: str) -> tuple[str, str, Any]:
         value = tomllib.loads(f"v = {value_text.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         # A bare word is taken as a string: --set object.kind=sphere
-        if value_text.strip().replace("_", "").replace("-", "").isalnum():
+        if re.fullmatch(r"[A-Za-z0-9_./~-]+", value_text.strip()):
             value = value_text.strip()
         else:
             raise SceneError(f"--set {text!r}: {value_text!r} is not a TOML value (strings in quotes, lists in [])") from None

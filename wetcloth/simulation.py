@@ -59,15 +59,16 @@ class Simulation:
         frame = math.floor(self.state.t_s / FRAME_S + 1e-9)
         for k in range(n):
             self.step()
+            blown_up = stop_on_nonfinite and not self.finite
             now = math.floor(self.state.t_s / FRAME_S + 1e-9)
-            if now > frame or k == n - 1:
+            if now > frame or k == n - 1 or blown_up:
                 frame = now
                 if record:
                     rows.append(self.summary())
                 if progress is not None:
                     progress(self.state.t_s)
-                if stop_on_nonfinite and not self.finite:
-                    break
+            if blown_up:
+                break
         return rows
 
     def summary(self) -> dict:

@@ -18,7 +18,6 @@ class State:
     x: np.ndarray  # (N, 3) positions, m
     v: np.ndarray  # (N, 3) velocities, m/s
     touching: np.ndarray  # (N,) bool: in contact with the object (with hysteresis)
-    sticking: np.ndarray  # (N,) bool: held by static friction in the last step
     pinch_height_m: np.ndarray  # (P,) current height of each pinch above the surface
     pinch_force_n: np.ndarray  # (P, 3) force each pinch exerted on the cloth in the last step
     steps: int = 0
@@ -36,13 +35,16 @@ class State:
         x = np.array(model.x_start)
         d, _ = model.collider.query(x)
         touching = d < model.touch_gap_m
+        if model.initial_air_m3 > 0:
+            # The dome of trapped air is sealed by its rim alone: every interior point is
+            # over the pocket, however close to the table, so it holds all of V0.
+            touching &= np.asarray(model.boundary)
         P = len(model.pinches)
         s = cls(
             t_s=0.0,
             x=x,
             v=np.zeros((N, 3)),
             touching=touching,
-            sticking=touching.copy(),
             pinch_height_m=np.array([p.start_height_m for p in model.pinches], float),
             pinch_force_n=np.zeros((P, 3)),
             pocket_label=np.full(N, -1, np.int64),

@@ -18,29 +18,28 @@ import numpy as np
 
 
 def resolve_contact(v: np.ndarray, d: np.ndarray, n: np.ndarray, free: np.ndarray, dt_s: float,
-                    mu_static: float, mu_kinetic: float) -> tuple[np.ndarray, np.ndarray]:
+                    mu_static: float, mu_kinetic: float) -> None:
     """Apply the contact constraint and friction to ``v`` in place.
 
-    Returns the normal velocity change per point (>= 0; |F_N| = m dvn / dt)
-    and a mask of the points that stuck.
+    The normal velocity change dvn >= 0 of a point is its normal force as
+    |F_N| = m dvn / dt.
     """
     vn = (v * n).sum(axis=1)
     v_land = -np.maximum(d, 0.0) / dt_s
     hit = free & (vn < v_land)
     dvn = np.where(hit, v_land - vn, 0.0)
-    if not hit.any():
-        return dvn, hit
-    v[hit] += dvn[hit, None] * n[hit]
-    return dvn, apply_friction(v, n, hit, dvn, mu_static, mu_kinetic)
+    if hit.any():
+        v[hit] += dvn[hit, None] * n[hit]
+        apply_friction(v, n, hit, dvn, mu_static, mu_kinetic)
 
 
 def apply_friction(v: np.ndarray, n: np.ndarray, contact: np.ndarray, dvn: np.ndarray, mu_static: float,
-                   mu_kinetic: float) -> np.ndarray:
+                   mu_kinetic: float) -> None:
     """Coulomb friction (eq. 3.5) on the tangential velocity of the contact points, in place.
 
     ``dvn`` is the normal force as a velocity change, |F_N| dt / m. A point whose
     tangential speed is within mu_s dvn stops (sticks); otherwise kinetic
-    friction removes mu_k dvn of it. Returns the mask of points that stuck.
+    friction removes mu_k dvn of it.
     """
     vc, nc, dc = v[contact], n[contact], dvn[contact]
     vt = vc - (vc * nc).sum(axis=1)[:, None] * nc
@@ -48,9 +47,6 @@ def apply_friction(v: np.ndarray, n: np.ndarray, contact: np.ndarray, dvn: np.nd
     stick = speed <= mu_static * dc
     scale = np.where(stick, 0.0, np.maximum(0.0, 1.0 - mu_kinetic * dc / np.maximum(speed, 1e-300)))
     v[contact] = vc - (1.0 - scale)[:, None] * vt
-    stuck = np.zeros(len(v), bool)
-    stuck[contact] = stick
-    return stuck
 
 
 def project_out(collider, x: np.ndarray, v: np.ndarray, free: np.ndarray) -> None:

@@ -74,7 +74,3 @@ class Springs:
         length = np.sqrt((d * d).sum(axis=1))
         stretch = length - self.rest
         return float(0.5 * (self.k * np.where(stretch > 0, 1.0, self.compression) * stretch**2).sum())
-
-    def max_strain(self, x: np.ndarray) -> float:
-        d = x[self.j] - x[self.i]
-        return float((np.sqrt((d * d).sum(axis=1)) / self.rest - 1.0).max()) if len(self.rest) else 0.0

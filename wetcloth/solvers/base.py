@@ -24,7 +24,6 @@ class Solver:
         self.forces = Forces(model)
         self.free = ~np.asarray(model.pinned)
         self.contact = model.has("contact")
-        self.plane = model.collider.kind == "plane"
         # Pinned points: their pinch (-1: the held edge), base positions and lift direction.
         pinned = np.flatnonzero(model.pinned)
         self.pinned = pinned
@@ -53,9 +52,10 @@ class Solver:
         The air carried over is unchanged (no time passes), so a state's observables
         all describe the same instant: P V = K holds for the positions it reports.
         """
-        if self.forces.air is not None:
+        if self.contact:
             d, n = self.contact_geometry(state)
-            self.forces.air.update(state, state.x, d, n, 0.0)
+            if self.forces.air is not None:
+                self.forces.air.update(state, state.x, d, n, 0.0)
 
     def _step(self, state, control, dt_s: float) -> None:
         raise NotImplementedError
@@ -117,4 +117,5 @@ class Solver:
         w = math.sqrt(w2)
         beta, drag_rate = self.zeta_rate
         zeta = (beta * w2 + drag_rate) / (2.0 * w)
-        return 0.5 * (2.0 / w) * (math.sqrt(1.0 + zeta * zeta) - zeta)
+        # 2 / w * (sqrt(1 + zeta^2) - zeta), written without the cancellation at large zeta.
+        return 0.5 * 2.0 / (w * (math.sqrt(1.0 + zeta * zeta) + zeta))

@@ -11,14 +11,16 @@ difference times the volume's curvature, adhesion and friction stay explicit
 (they are bounded).
 
 Constraints enter the conjugate-gradient solve through Baraff & Witkin's
-filter: pinched points are fully prescribed; points in contact have their
-normal velocity prescribed (they land on the surface), and points that stuck
-by static friction in the last step are fully held. After the solve the
-constraint forces are read from the residual: contact points that the object
-would have to pull are released, held points whose tangential force exceeds
-mu_s |F_N| start to slide (kinetic friction is then applied to their
-velocity, as in Bridson et al. 2002), points that would still penetrate are
-added, and the solve is repeated (at most ``MAX_PASSES`` times).
+filter: pinched points are fully prescribed, and points in contact (those
+the explicit forces would carry into the object within the step) have their
+normal velocity prescribed so that they land on the surface. After a solve
+the constraint forces are read from the residual: contact points that the
+object would have to pull are released, free points that would still
+penetrate are added, and the system is solved again from that solution until
+the contact set is consistent (at most ``MAX_PASSES`` solves). Coulomb
+friction then acts on the contact points' tangential velocity (Bridson et
+al. 2002), with the normal force of eq. 3.4 taken from the forces at the
+start of the step.
 """
 
 from __future__ import annotations
@@ -150,9 +152,7 @@ class ImplicitEuler(Solver):
         v += dv
         if self.contact and cand.any():
             # Coulomb friction with the eq. 3.4 normal force as a velocity change.
-            state.sticking = apply_friction(v, n, cand, fn * dt_s / mass, m.friction_static, m.friction_kinetic)
-        else:
-            state.sticking = np.zeros(m.n_points, bool)
+            apply_friction(v, n, cand, fn * dt_s / mass, m.friction_static, m.friction_kinetic)
         x += dt_s * v
         x[pin] = targets
         self.finish_positions(state)

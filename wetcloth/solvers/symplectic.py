@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from ..forces.contact import resolve_contact
+from ..scene import SceneError
 from .base import Solver
 
 
@@ -27,7 +28,14 @@ class SymplecticEuler(Solver):
         self.last_substeps = 0
 
     def substeps(self, dt_s: float) -> int:
-        return max(1, min(self.model.max_substeps, math.ceil(dt_s / self.stable_dt() - 1e-9)))
+        """Stable substeps for a step of ``dt_s``; refuses to run past the cap unstably."""
+        need = max(1, math.ceil(dt_s / self.stable_dt() - 1e-9))
+        if need > self.model.max_substeps:
+            raise SceneError(
+                f"solver.max_substeps = {self.model.max_substeps} is too few: a stable symplectic step of "
+                f"{dt_s:g} s needs {need} substeps now; raise solver.max_substeps, lower solver.dt_s, "
+                "or use solver.integrator = 'implicit'")
+        return need
 
     def _step(self, state, control, dt_s: float) -> None:
         n_sub = self.substeps(dt_s)
@@ -50,9 +58,7 @@ class SymplecticEuler(Solver):
         v[pin] = (targets - x[pin]) / h
         reaction = np.asarray(m.mass_kg)[pin, None] * (v[pin] - v_pin_old) / h - f[pin]
         if self.contact:
-            _, stuck = resolve_contact(v, d, n, self.free, h, m.friction_static,
-                                       m.friction_kinetic)
-            state.sticking = stuck
+            resolve_contact(v, d, n, self.free, h, m.friction_static, m.friction_kinetic)
         x += h * v
         x[pin] = targets
         self.finish_positions(state)
