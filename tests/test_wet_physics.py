@@ -224,3 +224,21 @@ def test_initial_dome_holds_exactly_the_trapped_air(v0_cm3):
     assert sim.state.pocket_sealed.sum() == 1
     assert observables.gap_volume_m3(sim.model, sim.state) == pytest.approx(v0_cm3 * 1e-6, rel=1e-6)
     assert observables.air_amount_pa_m3(sim.model, sim.state) == pytest.approx(P_O * v0_cm3 * 1e-6, rel=1e-6)
+
+
+def test_rank_one_term_is_the_boyle_stiffness_of_each_pocket():
+    """The implicit solver's pocket term is Boyle's stiffness dF/dx = -(K / V^2) g g^T, g = dV/dx:
+    on the sealed piston (where g is exact) lifting the piston by dz changes the pressure force
+    on it by (K / V^2) A^2 dz, within 1e-4."""
+    sim = _piston(400.0, "implicit", 0.005)
+    sim.advance(0.15, record=False)
+    air = sim.solver.forces.air
+    k = int(np.flatnonzero(sim.state.pocket_sealed)[0])
+    dz = np.zeros((sim.model.n_points, 3))
+    dz[sim.model.pinches[0].indices, 2] = 1.0  # lift the piston by a unit
+    out = np.zeros_like(dz)
+    air.rank_one_matvec(dz, out, 1.0)
+    A = _piston_area_m2(sim.model)
+    K, V = sim.state.pocket_air_pa_m3[k], sim.state.pocket_volume_m3[k]
+    # The force on the piston changes by -(K / V^2) A dV = -(K / V^2) A^2 per unit lift.
+    assert out[sim.model.pinches[0].indices, 2].sum() == pytest.approx(K / V**2 * A * A, rel=1e-4)

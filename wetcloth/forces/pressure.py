@@ -62,10 +62,11 @@ class AirPockets:
         self._comp = None
         # Outputs of the last update, read by the force and the implicit solver.
         self.point_scale = np.zeros(self.N)  # (N,) sum over pocket triangles of (P - P_o) A_T / 3
-        self.grad_label = np.full(self.N, -1, np.int64)  # pocket whose volume gradient a point carries
-        self.grad = np.zeros((self.N, 3))  # dV/dx_i of that pocket
+        self.grad_point = np.zeros(0, np.int64)  # (G,) point of each (point, pocket) gradient pair
+        self.grad_label = np.zeros(0, np.int64)  # (G,) its pocket
+        self.grad = np.zeros((0, 3))  # (G, 3) dV_pocket / dx_point
+        self.grad_points_unique = True
         self.stiffness = np.zeros(0)  # (M,) K / V^2 (>= 0), the rank-one stiffness of each sealed pocket
-        self.grad_points = np.zeros(0, np.int64)  # points that carry a volume gradient
 
     # -- topology ---------------------------------------------------------
     def _components(self, lifted: np.ndarray) -> tuple[np.ndarray, int]:
@@ -158,16 +159,17 @@ class AirPockets:
         tri_label, flat = self.pocket_tri_label, self.pocket_tri_flat
         dp_t = P[tri_label] - self.P_o
         self.point_scale = np.bincount(flat, weights=np.repeat(dp_t * area_t / 3.0, 3), minlength=self.N)
-        # Volume gradient for the implicit solver's rank-one term of each sealed pocket.
-        grad_area = np.bincount(flat, weights=np.repeat(area_t / 3.0, 3), minlength=self.N)
-        glabel = np.full(self.N, -1, np.int64)
-        np.maximum.at(glabel, flat, np.repeat(tri_label, 3))
-        self.grad_label = np.where(grad_area > 0, glabel, -1)
-        self.grad = grad_area[:, None] * n
+        # Volume gradient of each pocket, as (point, pocket) pairs: a rim point between two
+        # pockets carries a gradient for each. For the implicit solver's rank-one terms.
+        M = len(vol)
+        keys, inv = np.unique(flat * M + np.repeat(tri_label, 3), return_inverse=True)
+        self.grad_point, self.grad_label = np.divmod(keys, M)
+        share = np.bincount(inv, weights=np.repeat(area_t / 3.0, 3), minlength=len(keys))
+        self.grad = share[:, None] * n[self.grad_point]  # dV_k/dx_i along the object's normal
+        self.grad_points_unique = bool(np.all(np.diff(self.grad_point) > 0))  # keys are sorted by point
         # dP/dV = -K / V^2 while the volume is above its floor; zero on the floor.
         # Zero on the floor, and where the entry pressure holds P fixed while V grows.
         self.stiffness = np.where(sealed & ~capped & (vol > m.floor_film_m * area), K / v_eff**2, 0.0)
-        self.grad_points = np.flatnonzero(self.grad_label >= 0)
 
     def add_forces(self, n: np.ndarray, f: np.ndarray) -> None:
         """F_i = (P - P_o) S_i n_i (thesis eq. 3.7 as the gradient of the gap volume)."""
@@ -177,8 +179,7 @@ class AirPockets:
         """Largest squared frequency of the pockets' rank-one stiffness, for the explicit step size."""
         if not len(self.stiffness) or not self.stiffness.any():
             return 0.0
-        has = self.grad_points
-        w = np.bincount(self.grad_label[has], weights=(self.grad[has] ** 2).sum(axis=1) / mass_kg[has],
+        w = np.bincount(self.grad_label, weights=(self.grad**2).sum(axis=1) / mass_kg[self.grad_point],
                         minlength=len(self.stiffness))
         return float((self.stiffness * w).max())
 
@@ -186,7 +187,11 @@ class AirPockets:
         """out += scale * sum_k (K_k / V_k^2) g_k (g_k . p), the pockets' stiffness in the implicit system."""
         if not len(self.stiffness) or not self.stiffness.any():
             return
-        has = self.grad_points
-        lab = self.grad_label[has]
-        gp = np.bincount(lab, weights=(self.grad[has] * p[has]).sum(axis=1), minlength=len(self.stiffness))
-        out[has] += (scale * self.stiffness[lab] * gp[lab])[:, None] * self.grad[has]
+        pt, lab = self.grad_point, self.grad_label
+        gp = np.bincount(lab, weights=(self.grad * p[pt]).sum(axis=1), minlength=len(self.stiffness))
+        contrib = (scale * self.stiffness[lab] * gp[lab])[:, None] * self.grad
+        if self.grad_points_unique:
+            out[pt] += contrib
+        else:  # a rim point between two pockets: sum its pairs
+            for c in range(3):
+                out[:, c] += np.bincount(pt, weights=contrib[:, c], minlength=len(out))
