@@ -190,8 +190,8 @@ FINE_CORNERS = [(1.0, 0.0, 0.30), (1.0, 2000.0, 0.30), (1.0, 2000.0, 0.0), (0.0,
 def test_parameter_box_at_the_finest_grid(wetness, air_cm3, height_m, integrator):
     """Stability at the finest grid (50 x 50, the thesis's 2500 points): the harshest corners (the
     tallest pull wet and dry, the most trapped air squeezed flat) stay finite and bounded while
-    the pinch rises at 3 m/s to its height. The full 16-corner box at 50 x 50 runs with
-    `pytest -m slow` (about 20 minutes on two cores)."""
+    the pinch rises at 3 m/s to its height. The whole box (8 corners, both integrators)
+    at 50 x 50 runs with `pytest -m slow` (14 minutes on two cores)."""
     _box_corner(50, wetness, air_cm3, height_m, integrator, speed_m_s=3.0, seconds=0.15)
 
 
