@@ -35,6 +35,7 @@ class Solver:
         self.pinned_dir = np.array([model.pinches[k].direction if k >= 0 else np.zeros(3) for k in self.pinned_owner]).reshape(-1, 3)
         self.pinch_start = np.array([p.start_height_m for p in model.pinches] + [0.0])
         self.omega2_model, self.zeta_rate = self._model_frequencies()
+        self._geometry = None  # (positions, d, n) of the last collider query
 
     # -- interface ------------------------------------------------------------
     def step(self, state_in, state_out, control, dt_s: float | None = None) -> None:
@@ -71,8 +72,17 @@ class Solver:
         return self.pinned_base + lift[self.pinned_owner][:, None] * self.pinned_dir
 
     def contact_geometry(self, state):
-        """Signed distance and normal at the current positions; updates the touching flags."""
-        d, n = self.model.collider.query(state.x)
+        """Signed distance and normal at the current positions; updates the touching flags.
+
+        The end-of-step observation and the next step's start ask at the same positions:
+        the second query is answered from the first (it matters for mesh colliders).
+        """
+        cached = self._geometry
+        if cached is not None and cached[0].shape == state.x.shape and np.array_equal(cached[0], state.x):
+            d, n = cached[1], cached[2]
+        else:
+            d, n = self.model.collider.query(state.x)
+            self._geometry = (state.x.copy(), d, n)
         if self.contact:
             update_touching(state.touching, d, self.model.touch_gap_m, self.model.lift_gap_m)
         return d, n
