@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .model import build_model
 from .scene import SceneError, describe_keys, list_scenes, load_scene
 from .simulation import Simulation
 
@@ -79,8 +80,6 @@ def cmd_run(args) -> int:
             raise UserError(f"--out {args.out}: cannot create the folder ({e.strerror})") from None
         if not os.access(out_dir, os.W_OK):
             raise UserError(f"--out {args.out}: the folder is not writable")
-    from .model import build_model
-
     sim = Simulation(build_model(scene))
     seconds = args.seconds if args.seconds is not None else sim.default_duration_s()
     last = [time.perf_counter()]

@@ -49,14 +49,16 @@ def apply_friction(v: np.ndarray, n: np.ndarray, contact: np.ndarray, dvn: np.nd
     v[contact] = vc - (1.0 - scale)[:, None] * vt
 
 
-def project_out(collider, x: np.ndarray, v: np.ndarray, free: np.ndarray) -> None:
-    """Move free points that ended inside the object back onto its surface and remove their inward velocity."""
-    d, n = collider.query(x)
+def project_out(d: np.ndarray, n: np.ndarray, x: np.ndarray, v: np.ndarray, free: np.ndarray) -> bool:
+    """Move free points that ended inside the object (``d``, ``n`` queried at ``x``) back onto its
+    surface and remove their inward velocity. Returns whether any point moved."""
     inside = free & (d < 0.0)
     if inside.any():
         x[inside] -= d[inside, None] * n[inside]
         vn = (v[inside] * n[inside]).sum(axis=1)
         v[inside] -= np.minimum(vn, 0.0)[:, None] * n[inside]
+        return True
+    return False
 
 
 def update_touching(touching: np.ndarray, d: np.ndarray, touch_gap_m: float, lift_gap_m: float) -> bool:

@@ -66,6 +66,7 @@ class AirPockets:
         self.grad_label = np.zeros(0, np.int64)  # (G,) its pocket
         self.grad = np.zeros((0, 3))  # (G, 3) dV_pocket / dx_point
         self.grad_points_unique = True
+        self.grad_pair = np.zeros(0, np.int64)  # (3 T_pocket,) pair of each pocket-triangle corner
         self.stiffness = np.zeros(0)  # (M,) K / V^2 (>= 0), the rank-one stiffness of each sealed pocket
 
     # -- topology ---------------------------------------------------------
@@ -90,6 +91,12 @@ class AirPockets:
             self.pocket_tris = self.tris[inside]
             self.pocket_tri_label = tri_label[inside]
             self.pocket_tri_flat = self.pocket_tris.ravel()
+            # Each pocket's volume gradient lives on (point, pocket) pairs: a rim point
+            # between two pockets carries one for each. Keys sort by point.
+            keys, self.grad_pair = np.unique(self.pocket_tri_flat * M + np.repeat(self.pocket_tri_label, 3),
+                                             return_inverse=True)
+            self.grad_point, self.grad_label = np.divmod(keys, max(M, 1))
+            self.grad_points_unique = bool(np.all(np.diff(self.grad_point) > 0))
             self._comp = (label, M)
         return self._comp
 
@@ -159,14 +166,10 @@ class AirPockets:
         tri_label, flat = self.pocket_tri_label, self.pocket_tri_flat
         dp_t = P[tri_label] - self.P_o
         self.point_scale = np.bincount(flat, weights=np.repeat(dp_t * area_t / 3.0, 3), minlength=self.N)
-        # Volume gradient of each pocket, as (point, pocket) pairs: a rim point between two
-        # pockets carries a gradient for each. For the implicit solver's rank-one terms.
-        M = len(vol)
-        keys, inv = np.unique(flat * M + np.repeat(tri_label, 3), return_inverse=True)
-        self.grad_point, self.grad_label = np.divmod(keys, M)
-        share = np.bincount(inv, weights=np.repeat(area_t / 3.0, 3), minlength=len(keys))
-        self.grad = share[:, None] * n[self.grad_point]  # dV_k/dx_i along the object's normal
-        self.grad_points_unique = bool(np.all(np.diff(self.grad_point) > 0))  # keys are sorted by point
+        # Volume gradient dV_k/dx_i of each (point, pocket) pair, along the object's normal:
+        # for the implicit solver's rank-one terms and the explicit step's stiffness bound.
+        share = np.bincount(self.grad_pair, weights=np.repeat(area_t / 3.0, 3), minlength=len(self.grad_point))
+        self.grad = share[:, None] * n[self.grad_point]
         # dP/dV = -K / V^2 while the volume is above its floor; zero on the floor.
         # Zero on the floor, and where the entry pressure holds P fixed while V grows.
         self.stiffness = np.where(sealed & ~capped & (vol > m.floor_film_m * area), K / v_eff**2, 0.0)

@@ -71,18 +71,22 @@ class Solver:
         lift = np.append(state.pinch_height_m, 0.0) - self.pinch_start
         return self.pinned_base + lift[self.pinned_owner][:, None] * self.pinned_dir
 
-    def contact_geometry(self, state):
-        """Signed distance and normal at the current positions; updates the touching flags.
+    def query(self, x: np.ndarray):
+        """The collider's signed distance and normal at ``x``, remembered for the same positions.
 
-        The end-of-step observation and the next step's start ask at the same positions:
-        the second query is answered from the first (it matters for mesh colliders).
+        A step's final projection, its end-of-step observation and the next step's start
+        ask at the same positions: one query answers them all (it matters for meshes).
         """
         cached = self._geometry
-        if cached is not None and cached[0].shape == state.x.shape and np.array_equal(cached[0], state.x):
-            d, n = cached[1], cached[2]
-        else:
-            d, n = self.model.collider.query(state.x)
-            self._geometry = (state.x.copy(), d, n)
+        if cached is not None and cached[0].shape == x.shape and np.array_equal(cached[0], x):
+            return cached[1], cached[2]
+        d, n = self.model.collider.query(x)
+        self._geometry = (x.copy(), d, n)
+        return d, n
+
+    def contact_geometry(self, state):
+        """Signed distance and normal at the current positions; updates the touching flags."""
+        d, n = self.query(state.x)
         if self.contact:
             update_touching(state.touching, d, self.model.touch_gap_m, self.model.lift_gap_m)
         return d, n
@@ -99,7 +103,7 @@ class Solver:
 
     def finish_positions(self, state) -> None:
         if self.contact:
-            project_out(self.model.collider, state.x, state.v, self.free)
+            project_out(*self.query(state.x), state.x, state.v, self.free)
 
     def _model_frequencies(self) -> tuple[float, float]:
         """Gershgorin bound on omega^2 of M^-1 K for springs, bending and adhesion; damping rate per omega^2."""
