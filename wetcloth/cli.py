@@ -138,6 +138,9 @@ def parser() -> argparse.ArgumentParser:
     s = sub.add_parser("scenes", help="list the built-in scenes")
     s.add_argument("--keys", action="store_true", help="list every scene key with its default and range")
     s.set_defaults(func=cmd_scenes)
+    from .record import add_parser as add_record_parser  # `wetcloth record` (issue 9): the code is in record.py
+
+    add_record_parser(sub)
     return p
 
 
