@@ -141,6 +141,9 @@ def parser() -> argparse.ArgumentParser:
     from .record import add_parser as add_record_parser  # `wetcloth record` (issue 9): the code is in record.py
 
     add_record_parser(sub)
+    from .bench import add_parser as add_bench_parser  # `wetcloth bench` (issue 7): the code is in bench/
+
+    add_bench_parser(sub)
     return p
 
 

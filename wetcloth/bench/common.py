@@ -1,0 +1,205 @@
+"""What every benchmark shares: the integrators to measure, output (tables, JSON lines, plots) and files.
+
+The integrators are whatever :data:`wetcloth.solvers.SOLVERS` holds, so a new
+one shows up here once it is registered; the default is the scene schema's
+default ``solver.integrator``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Iterable
+
+from ..scene import SCHEMA, SceneError
+from ..solvers import SOLVERS
+
+FRAME_S = 1.0 / 60.0
+
+
+class BenchError(SceneError):
+    """A user's mistake on the ``wetcloth bench`` command line (exit status 2, one line)."""
+
+
+def default_integrator() -> str:
+    return SCHEMA["solver"]["integrator"].default
+
+
+def is_default(name: str) -> bool:
+    return name == default_integrator()
+
+
+def integrators(requested: Iterable[str] | None = None) -> list[str]:
+    """The registered integrators (the default first), or the requested ones after checking them."""
+    known = list(SOLVERS)
+    if requested:
+        out = []
+        for name in requested:
+            if name not in SOLVERS:
+                raise BenchError(f"--integrators {name!r} is not allowed: expected one of {', '.join(map(repr, known))}")
+            if name not in out:
+                out.append(name)
+        return out
+    return sorted(known, key=lambda n: (not is_default(n), known.index(n)))
+
+
+def schema_accepts(name: str) -> bool:
+    choices = SCHEMA["solver"]["integrator"].choices
+    return choices is None or name in choices
+
+
+def has_iterations_key() -> bool:
+    """Whether the scene schema has a ``solver.iterations`` knob (an integrator's inner iterations)."""
+    return "iterations" in SCHEMA["solver"]
+
+
+def largest_accepted_dt_s(name: str) -> float:
+    """The largest step an integrator accepts: its ``max_dt_s`` if it declares one, else the schema's bound."""
+    declared = getattr(SOLVERS[name], "max_dt_s", None)
+    hi = SCHEMA["solver"]["dt_s"].hi
+    if declared is not None and 0 < float(declared) <= hi:
+        return float(declared)
+    return float(hi)
+
+
+def positive_ints(flag: str, values, lo: int = 2, hi: int = 500) -> list[int]:
+    for v in values:
+        if not lo <= v <= hi:
+            raise BenchError(f"{flag} {v} is not allowed: expected integers in [{lo}, {hi}]")
+    return list(values)
+
+
+def positive_float(flag: str, value: float, hi: float = 1e5) -> float:
+    if not (math.isfinite(value) and 0 < value <= hi):
+        raise BenchError(f"{flag} {value!r} is not allowed: expected a number in (0, {hi:g}]")
+    return value
+
+
+def fmt(v, digits: int = 3) -> str:
+    """A number for a table: 3 significant digits, '–' for none, 'nan'/'inf' spelled out."""
+    if v is None:
+        return "–"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            return str(v)
+        if v == 0:
+            return "0"
+        if abs(v) >= 10 ** digits or abs(v) < 1e-3:
+            return f"{v:.{digits - 1}e}"
+        return f"{v:.{digits}g}"
+    return str(v)
+
+
+def markdown_table(header: list[str], rows: list[list]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(fmt(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def json_safe(d: dict) -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, float) and not math.isfinite(v):
+            v = None
+        out[k] = v
+    return out
+
+
+class Output:
+    """Where a benchmark's results go: tables (markdown) or JSON lines on stdout, notes on stderr,
+    and, with ``--out DIR``, the same tables and lines written to files there."""
+
+    def __init__(self, name: str, as_json: bool, out_dir: str | None, plot: str | None):
+        self.name = name
+        self.as_json = as_json
+        self.out_dir = Path(out_dir) if out_dir else None
+        self.plot_path = Path(plot) if plot else (self.out_dir / f"{name}.png" if self.out_dir else None)
+        self.lines: list[str] = []
+        self.tables: list[str] = []
+        for path, flag in ((self.out_dir, "--out"), (self.plot_path.parent if self.plot_path else None, "--plot")):
+            if path is None:
+                continue
+            try:
+                path.mkdir(parents=True, exist_ok=True)
+            except OSError as e:
+                raise BenchError(f"{flag} {path}: cannot create the folder ({e.strerror})") from None
+            if not os.access(path, os.W_OK):
+                raise BenchError(f"{flag} {path}: the folder is not writable")
+        if self.plot_path is not None and self.plot_path.suffix.lower() not in (".png", ".svg", ".pdf"):
+            raise BenchError(f"--plot {plot}: expected a file name ending in .png, .svg or .pdf")
+
+    def row(self, obj: dict) -> None:
+        line = json.dumps(json_safe(obj))
+        self.lines.append(line)
+        if self.as_json:
+            print(line, flush=True)
+
+    def table(self, title: str, header: list[str], rows: list[list], note: str = "") -> None:
+        text = f"{title}\n\n{markdown_table(header, rows)}\n" + (f"\n{note}\n" if note else "")
+        self.tables.append(text)
+        if not self.as_json:
+            print(text, flush=True)
+
+    def note(self, text: str) -> None:
+        print(text, file=sys.stderr, flush=True)
+
+    def finish(self) -> None:
+        if self.out_dir is not None:
+            atomic_write_text(self.out_dir / f"{self.name}.jsonl", "".join(l + "\n" for l in self.lines))
+            atomic_write_text(self.out_dir / f"{self.name}.md", "\n".join(self.tables))
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            f.write(text)
+        _finish_tmp(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _finish_tmp(tmp: str, path: Path) -> None:
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    os.replace(tmp, path)
+
+
+def pyplot():
+    """matplotlib's pyplot on the Agg backend (no display), or a clear error when it is missing."""
+    try:
+        import matplotlib
+    except ImportError:
+        raise BenchError("plots need matplotlib: pip install matplotlib (or leave out --plot/--out)") from None
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_figure(fig, path: Path) -> None:
+    """Write a figure whole or not at all (a temporary file beside it, then a rename)."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=120, bbox_inches="tight")
+        _finish_tmp(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
