@@ -1,0 +1,446 @@
+"""``wetcloth bench accuracy``: error against a converged reference, against cost.
+
+1. A reference per scene and resolution: the implicit integrator at a small
+   step (0.25 ms) with a tight conjugate-gradient tolerance, and the same at
+   twice that step. Implicit Euler is first order, so the change between the
+   two estimates the reference's own error; the convergence table shows it
+   beside the smallest error reported against it.
+2. Every registered integrator over a range of steps (and of
+   ``solver.iterations``, where the scene schema has that key and the
+   integrator uses it), on the same scene and resolution: the error against
+   the reference at the same times (sampled every 0.05 s, states linearly
+   interpolated between steps): RMS distance of matching points as a
+   percentage of the cloth's size, and the RMS errors of gap volume, pocket
+   suction (P_o - P) and pull force relative to the reference's largest value
+   of each; the cost is the integrator's wall seconds per simulated second.
+   An integrator that substeps to its stable step (``symplectic``) runs at its
+   default only: its ``solver.dt_s`` is a reporting interval, not an accuracy
+   knob.
+3. The grid's share: each resolution against a finer grid (100 x 100) on the
+   same observables and on the height field resampled (bilinearly, in cloth
+   coordinates) at the coarse grid's points, both at the reference
+   integrator's 0.5 ms step.
+
+References cost minutes, so they are cached on disk (``--cache``, default
+``$XDG_CACHE_HOME/wetcloth`` or ``~/.cache/wetcloth``), keyed by the scene,
+the settings and a hash of the library's physics sources: a change to the
+physics recomputes them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import json
+import math
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .. import observables
+from ..scene import SCHEMA, SceneError
+from ..simulation import Simulation
+from ..solvers import SOLVERS
+from .common import (BenchError, Output, integrators, is_default, positive_float, positive_ints, pyplot, save_figure,
+                     schema_accepts)
+
+REFERENCE = "implicit"
+FULL = dict(scenes=["one_pinch", "thesis_one_pinch_400cm3"], resolutions=[20, 30, 50], seconds=0.5, sample_s=0.05,
+            ref_dt_s=2.5e-4, ref_cg_tolerance=1e-6, steps=[1 / 1000, 1 / 500, 1 / 240, 1 / 120, 1 / 60, 1 / 30],
+            grid_resolution=100, max_run_s=120.0)
+QUICK = dict(scenes=["one_pinch"], resolutions=[10], seconds=0.1, sample_s=0.05, ref_dt_s=5e-4, ref_cg_tolerance=1e-6,
+             steps=[1 / 240, 1 / 60], grid_resolution=14, max_run_s=20.0)
+OBSERVABLES = ("gap_volume_cm3", "suction_pa", "pull_force_n")
+PHYSICS_SOURCES = ["model.py", "scene.py", "state.py", "control.py", "cloth.py", "colliders.py", "mesh_collider.py",
+                   "simulation.py", "observables.py", "forces", "solvers/base.py"]
+
+
+def _observe(model, state) -> np.ndarray:
+    return np.array([observables.gap_volume_m3(model, state) * 1e6,
+                     model.atmospheric_pressure_pa - observables.pocket_pressure_pa(model, state),
+                     observables.pull_force_n(model, state)])
+
+
+def sampled_run(scene: str, overrides: dict, times: np.ndarray, max_run_s: float | None = None) -> dict:
+    """Run ``scene`` and record positions and observables at ``times`` (linear in time between steps).
+
+    Stops early (status 'skipped') when the estimated wall time passes ``max_run_s``,
+    or (status 'non-finite') when the state blows up.
+    """
+    sim = Simulation.from_scene(scene, overrides)
+    m = sim.model
+    S, N = len(times), m.n_points
+    X = np.full((S, N, 3), np.nan)
+    O = np.full((S, len(OBSERVABLES)), np.nan)
+    px, po, pt = sim.state.x.copy(), _observe(m, sim.state), sim.state.t_s
+    k, status, note = 0, "ok", ""
+    t_end = float(times[-1])
+    with np.errstate(all="ignore"):
+        while k < S:
+            sim.step()
+            t = sim.state.t_s
+            if not sim.finite:
+                status, note = "non-finite", f"at t = {t:.4f} s"
+                break
+            cx, co = sim.state.x, _observe(m, sim.state)
+            while k < S and times[k] <= t + 1e-9:
+                a = (times[k] - pt) / (t - pt)
+                X[k] = (1 - a) * px + a * cx
+                O[k] = (1 - a) * po + a * co
+                k += 1
+            px, po, pt = cx.copy(), co, t
+            if max_run_s is not None and sim.state.steps >= 3:
+                estimate = sim.wall_s / t * t_end
+                if estimate > max_run_s:
+                    status, note = "skipped", f"estimated {estimate:.0f} s of wall time, over the {max_run_s:g} s cap"
+                    break
+    return {"times": times, "x": X, "obs": O, "wall_s": sim.wall_s, "sim_s": sim.state.t_s, "status": status,
+            "note": note, "dt_s": m.dt_s, "size_m": m.size_m, "n": m.n,
+            "iterations": getattr(sim.solver, "iterations", None)}
+
+
+# -- the reference cache ------------------------------------------------------------------------------------------
+def physics_hash(integrator: str) -> str:
+    root = Path(__file__).resolve().parent.parent
+    files = []
+    for name in PHYSICS_SOURCES:
+        p = root / name
+        files += sorted(p.rglob("*.py")) if p.is_dir() else [p]
+    files.append(Path(inspect.getfile(SOLVERS[integrator])))
+    h = hashlib.sha256()
+    for f in files:
+        if f.exists():
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+    h.update(np.__version__.encode())
+    return h.hexdigest()
+
+
+def cache_dir(arg: str | None) -> Path:
+    if arg:
+        d = Path(arg)
+    else:
+        d = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "wetcloth"
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise BenchError(f"--cache {d}: cannot create the folder ({e.strerror})") from None
+    if not os.access(d, os.W_OK):
+        raise BenchError(f"--cache {d}: the folder is not writable")
+    return d
+
+
+def cached_run(cache: Path, scene: str, overrides: dict, times: np.ndarray, out: Output) -> dict:
+    key = {"scene": scene, "overrides": overrides, "times": [round(float(t), 9) for t in times],
+           "physics": physics_hash(overrides["solver.integrator"])}
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:20]
+    path = cache / f"accuracy-{scene}-{overrides['cloth.resolution']}-{digest}.npz"
+    if path.exists():
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                run = {k: z[k] for k in ("times", "x", "obs")}
+                run.update(json.loads(str(z["meta"])))
+            run["cached"] = True
+            return run
+        except (OSError, ValueError, KeyError):
+            pass  # a damaged cache file: compute it again
+    out.note(f"  computing {scene} {overrides['cloth.resolution']}x{overrides['cloth.resolution']} "
+             f"{overrides['solver.integrator']} dt {overrides['solver.dt_s']:g} s (cached in {cache})")
+    run = sampled_run(scene, overrides, times)
+    meta = {k: run[k] for k in ("wall_s", "sim_s", "status", "note", "dt_s", "size_m", "n")}
+    fd, tmp = tempfile.mkstemp(dir=cache, prefix=f".{path.stem}.", suffix=".npz")
+    os.close(fd)
+    try:
+        np.savez_compressed(tmp, times=run["times"], x=run["x"], obs=run["obs"], meta=json.dumps(meta))
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    run["cached"] = False
+    return run
+
+
+# -- errors ---------------------------------------------------------------------------------------------------------
+def position_error_pct(run: dict, ref: dict) -> float:
+    d = run["x"] - ref["x"]
+    return float(np.sqrt(np.mean((d * d).sum(axis=2)))) / ref["size_m"] * 100
+
+
+def observable_errors_pct(run_obs: np.ndarray, ref_obs: np.ndarray) -> dict:
+    out = {}
+    for j, name in enumerate(OBSERVABLES):
+        scale = float(np.max(np.abs(ref_obs[:, j])))
+        out[name] = (float(np.sqrt(np.mean((run_obs[:, j] - ref_obs[:, j]) ** 2))) / scale * 100
+                     if scale > 1e-12 else None)
+    return out
+
+
+def height_field_error_pct(coarse: dict, fine: dict) -> float:
+    """RMS height difference at the coarse grid's points, the fine grid's height field resampled there (bilinear)."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    n, nf = int(coarse["n"]), int(fine["n"])
+    s, sf = np.linspace(0, 1, n), np.linspace(0, 1, nf)
+    v, u = np.meshgrid(s, s, indexing="ij")  # point r * n + c has u = c / (n - 1), v = r / (n - 1)
+    q = np.column_stack([v.ravel(), u.ravel()])
+    errs = []
+    for k in range(len(coarse["times"])):
+        hf = fine["x"][k][:, 2].reshape(nf, nf)
+        resampled = RegularGridInterpolator((sf, sf), hf)(q)
+        errs.append(coarse["x"][k][:, 2] - resampled)
+    return float(np.sqrt(np.mean(np.square(errs)))) / coarse["size_m"] * 100
+
+
+# -- the sweep --------------------------------------------------------------------------------------------------------
+def uses_iterations(name: str) -> int | None:
+    """The default ``solver.iterations`` of an integrator that uses that key (None when it does not)."""
+    if "iterations" not in SCHEMA["solver"]:
+        return None
+    try:
+        probe = Simulation.from_scene("one_pinch", {"solver.integrator": name, "cloth.resolution": 4,
+                                                    "solver.iterations": 7})
+        base = Simulation.from_scene("one_pinch", {"solver.integrator": name, "cloth.resolution": 4})
+    except SceneError:
+        return None
+    if getattr(probe.solver, "iterations", None) != 7:
+        return None
+    default = getattr(base.solver, "iterations", None)
+    return int(default) if isinstance(default, (int, np.integer)) and default > 0 else None
+
+
+def settings_for(name: str, steps: list[float]) -> list[dict]:
+    """The (dt, iterations) settings an integrator is measured at."""
+    cls = SOLVERS[name]
+    default_dt = None
+    if callable(getattr(cls, "substeps", None)):
+        return [{}]  # substeps to its stable step: dt_s only sets how often it reports
+    its = uses_iterations(name)
+    dts = list(steps)
+    try:
+        default_dt = Simulation.from_scene("one_pinch", {"solver.integrator": name, "cloth.resolution": 4}).model.dt_s
+    except SceneError:
+        pass
+    if default_dt is not None and all(abs(default_dt - d) > 1e-12 for d in dts):
+        dts.append(default_dt)
+    dts.sort()
+    if its is None:
+        return [{"solver.dt_s": d} for d in dts]
+    levels = sorted({max(1, its // 2), its, 2 * its})
+    return [{"solver.dt_s": d, "solver.iterations": i} for d in dts for i in levels]
+
+
+def label(setting: dict, dt_s: float) -> str:
+    inv = 1.0 / dt_s
+    s = f"1/{inv:.0f} s" if abs(inv - round(inv)) < 1e-6 else f"{dt_s * 1e3:g} ms"
+    if "solver.iterations" in setting:
+        s += f", {setting['solver.iterations']} it"
+    return s
+
+
+def run(args) -> int:
+    cfg = dict(QUICK if args.quick else FULL)
+    if args.scenes:
+        cfg["scenes"] = list(args.scenes)
+    if args.resolutions:
+        cfg["resolutions"] = positive_ints("--resolutions", args.resolutions, 3, 300)
+    if args.seconds is not None:
+        cfg["seconds"] = positive_float("--seconds", args.seconds, 100.0)
+        if cfg["seconds"] < cfg["sample_s"]:
+            raise BenchError(f"--seconds {args.seconds!r} is not allowed: expected at least {cfg['sample_s']} s")
+    if args.grid_resolution is not None:
+        if args.grid_resolution != 0 and not 3 <= args.grid_resolution <= 500:
+            raise BenchError(f"--grid-resolution {args.grid_resolution} is not allowed: expected 0 or an integer in [3, 500]")
+        cfg["grid_resolution"] = args.grid_resolution
+    if args.max_run_s is not None:
+        cfg["max_run_s"] = positive_float("--max-run-s", args.max_run_s, 1e5)
+    for sc in cfg["scenes"]:
+        try:
+            Simulation.from_scene(sc, {"cloth.resolution": 4})
+        except SceneError as e:
+            raise BenchError(f"--scenes {sc}: {e}") from None
+    names = [n for n in integrators(args.integrators) if schema_accepts(n)]
+    cache = cache_dir(args.cache)
+    out = Output("accuracy", args.json, args.out, args.plot)
+    times = np.arange(1, int(round(cfg["seconds"] / cfg["sample_s"])) + 1) * cfg["sample_s"]
+    h = cfg["ref_dt_s"]
+    out.note(f"bench accuracy: scenes {', '.join(cfg['scenes'])}; resolutions {cfg['resolutions']}; {cfg['seconds']} s "
+             f"sampled every {cfg['sample_s']} s; reference {REFERENCE} at {h * 1e3:g} ms (check at {2 * h * 1e3:g} ms), "
+             f"cg tolerance {cfg['ref_cg_tolerance']:g}")
+
+    def ref_over(n, dt):
+        return {"solver.integrator": REFERENCE, "cloth.resolution": n, "solver.dt_s": dt,
+                "solver.cg_tolerance": cfg["ref_cg_tolerance"]}
+
+    refs, checks, conv_rows, sweep_rows = {}, {}, [], []
+    for sc in cfg["scenes"]:
+        for n in cfg["resolutions"]:
+            ref = refs[sc, n] = cached_run(cache, sc, ref_over(n, h), times, out)
+            chk = checks[sc, n] = cached_run(cache, sc, ref_over(n, 2 * h), times, out)
+            if ref["status"] != "ok" or chk["status"] != "ok":
+                raise BenchError(f"the reference of {sc} at {n}x{n} did not finish ({ref['status']} {ref['note']})")
+            row = {"table": "convergence", "scene": sc, "n": n, "ref_dt_s": h, "check_dt_s": 2 * h,
+                   "ref_wall_s": float(ref["wall_s"]), "position_change_pct": position_error_pct(chk, ref),
+                   **{f"{k}_change_pct": v for k, v in observable_errors_pct(chk["obs"], ref["obs"]).items()}}
+            conv_rows.append(row)
+            out.row(row)
+            for name in names:
+                for setting in settings_for(name, cfg["steps"]):
+                    over = {"solver.integrator": name, "cloth.resolution": n, **setting}
+                    try:
+                        r = sampled_run(sc, over, times, cfg["max_run_s"])
+                    except SceneError as e:
+                        r = {"status": "skipped", "note": str(e), "dt_s": setting.get("solver.dt_s")}
+                    except Exception as e:  # an integrator's bug: reported in its row, and in the exit status
+                        r = {"status": "error", "note": f"{type(e).__name__}: {e}", "dt_s": setting.get("solver.dt_s")}
+                    row = {"table": "accuracy", "scene": sc, "n": n, "n_points": n * n, "integrator": name,
+                           "is_default": is_default(name), "default_settings": not setting, "status": r["status"],
+                           "note": r.get("note", ""), "dt_s": r.get("dt_s"),
+                           "iterations": setting.get("solver.iterations", r.get("iterations"))}
+                    if not setting and r.get("dt_s"):
+                        row["default_settings"] = True
+                    if r["status"] == "ok":
+                        row.update(s_per_sim_s=r["wall_s"] / r["sim_s"], position_error_pct=position_error_pct(r, ref),
+                                   **{f"{k}_error_pct": v for k, v in observable_errors_pct(r["obs"], ref["obs"]).items()})
+                    row["label"] = label(setting, row["dt_s"]) if row.get("dt_s") else "default"
+                    row["default_settings"] = _is_default_setting(name, setting, row)
+                    sweep_rows.append(row)
+                    out.row(row)
+                    if not args.json:
+                        out.note(f"  {sc} {n}x{n} {name} {row['label']}: {r['status']}"
+                                 + (f", {row['position_error_pct']:.3g}% position error, "
+                                    f"{row['s_per_sim_s']:.3g} s per sim s" if r["status"] == "ok" else f" ({row['note']})"))
+    grid_rows = []
+    nf = cfg["grid_resolution"]
+    if nf:
+        for sc in cfg["scenes"]:
+            fine = cached_run(cache, sc, ref_over(nf, 2 * h), times, out)
+            if fine["status"] != "ok":
+                out.note(f"  the {nf}x{nf} grid run of {sc} did not finish: {fine['status']} {fine['note']}")
+                continue
+            for n in cfg["resolutions"]:
+                coarse = checks[sc, n]
+                row = {"table": "grid", "scene": sc, "n": n, "fine_n": nf, "dt_s": 2 * h,
+                       "height_field_error_pct": height_field_error_pct(coarse, fine),
+                       **{f"{k}_error_pct": v for k, v in observable_errors_pct(coarse["obs"], fine["obs"]).items()}}
+                d = [r for r in sweep_rows if r["scene"] == sc and r["n"] == n and r["is_default"]
+                     and r["default_settings"] and r["status"] == "ok"]
+                row["default_integrator_position_error_pct"] = d[0]["position_error_pct"] if d else None
+                grid_rows.append(row)
+                out.row(row)
+    _tables(out, cfg, conv_rows, sweep_rows, grid_rows)
+    if out.plot_path is not None:
+        _plot(sweep_rows, conv_rows, out.plot_path)
+        out.note(f"plot: {out.plot_path}")
+    out.finish()
+    return 1 if any(r["status"] in ("error", "non-finite") for r in sweep_rows) else 0
+
+
+def _is_default_setting(name: str, setting: dict, row: dict) -> bool:
+    if not setting:
+        return True
+    try:
+        default = Simulation.from_scene("one_pinch", {"solver.integrator": name, "cloth.resolution": 4})
+    except SceneError:
+        return False
+    if abs(default.model.dt_s - setting.get("solver.dt_s", default.model.dt_s)) > 1e-12:
+        return False
+    if "solver.iterations" in setting:
+        return setting["solver.iterations"] == getattr(default.solver, "iterations", None)
+    return True
+
+
+def _tables(out, cfg, conv_rows, sweep_rows, grid_rows) -> None:
+    ok = [r for r in sweep_rows if r["status"] == "ok"]
+    header = ["scene", "points", "reference step", "position change on halving (%)", "gap volume (%)", "suction (%)",
+              "pull force (%)", "smallest reported position error (%)", "reference wall (s)"]
+    body = []
+    for c in conv_rows:
+        errs = [r["position_error_pct"] for r in ok if r["scene"] == c["scene"] and r["n"] == c["n"]]
+        body.append([c["scene"], c["n"] ** 2, f"{c['ref_dt_s'] * 1e3:g} ms", c["position_change_pct"],
+                     c["gap_volume_cm3_change_pct"], c["suction_pa_change_pct"], c["pull_force_n_change_pct"],
+                     min(errs) if errs else None, c["ref_wall_s"]])
+    out.table(f"Reference convergence ({REFERENCE}, cg tolerance {cfg['ref_cg_tolerance']:g}): the change from "
+              f"{2 * cfg['ref_dt_s'] * 1e3:g} ms to {cfg['ref_dt_s'] * 1e3:g} ms, against the errors reported below",
+              header, body)
+    header = ["scene", "points", "integrator", "settings", "s / sim s", "position error (% of size)", "gap volume (%)",
+              "suction (%)", "pull force (%)", "note"]
+    body = [[r["scene"], r["n_points"], r["integrator"] + (" (default)" if r["is_default"] else ""),
+             r["label"] + (" *" if r["default_settings"] else ""), r.get("s_per_sim_s"), r.get("position_error_pct"),
+             r.get("gap_volume_cm3_error_pct"), r.get("suction_pa_error_pct"), r.get("pull_force_n_error_pct"),
+             "" if r["status"] == "ok" else f"{r['status']}: {r['note']}"] for r in sweep_rows]
+    out.table(f"Error against the reference over {cfg['seconds']} s (sampled every {cfg['sample_s']} s) and cost; "
+              "* marks an integrator's default settings", header, body,
+              note="Observable errors: RMS over the samples relative to the reference's largest value; "
+                   "suction is P_o - P of the lowest sealed pocket.")
+    header = ["integrator", "points", "cheapest settings under 1% position error (all scenes)", "s / sim s",
+              "worst position error (%)"]
+    body = []
+    for name in dict.fromkeys(r["integrator"] for r in sweep_rows):
+        for n in cfg["resolutions"]:
+            cand = {}
+            for r in ok:
+                if r["integrator"] == name and r["n"] == n:
+                    cand.setdefault(r["label"], []).append(r)
+            good = [(sum(x["s_per_sim_s"] for x in rs) / len(rs), lab, max(x["position_error_pct"] for x in rs))
+                    for lab, rs in cand.items()
+                    if len(rs) == len(cfg["scenes"]) and all(x["position_error_pct"] < 1.0 for x in rs)]
+            best = min(good) if good else None
+            body.append([name, n * n, best[1] if best else "none measured", best[0] if best else None,
+                         best[2] if best else None])
+    out.table("Cheapest settings whose position error stays under 1% of the cloth size", header, body)
+    if grid_rows:
+        header = ["scene", "points", f"vs {grid_rows[0]['fine_n'] ** 2} points: height field (% of size)",
+                  "gap volume (%)", "suction (%)", "pull force (%)", "default integrator's time-step error here (%)"]
+        body = [[g["scene"], g["n"] ** 2, g["height_field_error_pct"], g["gap_volume_cm3_error_pct"],
+                 g["suction_pa_error_pct"], g["pull_force_n_error_pct"], g["default_integrator_position_error_pct"]]
+                for g in grid_rows]
+        out.table(f"The grid's share: each resolution against {grid_rows[0]['fine_n']} x {grid_rows[0]['fine_n']} "
+                  f"({REFERENCE} at {grid_rows[0]['dt_s'] * 1e3:g} ms for both)", header, body)
+
+
+def _plot(rows, conv_rows, path) -> None:
+    plt = pyplot()
+    ok = [r for r in rows if r["status"] == "ok" and r["position_error_pct"] > 0]
+    scenes = list(dict.fromkeys(r["scene"] for r in rows))
+    fig, axes = plt.subplots(1, len(scenes), figsize=(6.2 * len(scenes), 4.8), squeeze=False)
+    names = list(dict.fromkeys(r["integrator"] for r in rows))
+    res = sorted({r["n"] for r in rows})
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    styles = ["-", "--", ":", "-."]
+    markers = ["o", "s", "^", "D"]
+    for ax, sc in zip(axes[0], scenes):
+        for i, name in enumerate(names):
+            for j, n in enumerate(res):
+                pts = sorted(((r["s_per_sim_s"], r["position_error_pct"], r["label"], r["default_settings"])
+                              for r in ok if r["scene"] == sc and r["integrator"] == name and r["n"] == n))
+                if not pts:
+                    continue
+                # the Pareto front: points no other point beats on both cost and error
+                front, best = [], math.inf
+                for p in pts:
+                    if p[1] < best:
+                        front.append(p)
+                        best = p[1]
+                c = colors[i % len(colors)]
+                ax.loglog([p[0] for p in pts], [p[1] for p in pts], markers[j % 4], color=c, ms=4, alpha=0.35)
+                ax.loglog([p[0] for p in front], [p[1] for p in front], styles[j % 4], marker=markers[j % 4], color=c,
+                          ms=5, label=f"{name}{' (default)' if is_default(name) else ''}, {n * n} points")
+                for p in front:
+                    ax.annotate(p[2] + (" *" if p[3] else ""), (p[0], p[1]), fontsize=6, xytext=(3, 3),
+                                textcoords="offset points")
+        ax.axhline(1.0, color="grey", ls=":", lw=0.8)
+        ax.axvline(1.0, color="grey", ls=":", lw=0.8)
+        floor = [c["position_change_pct"] for c in conv_rows if c["scene"] == sc]
+        if floor and max(floor) > 0:
+            ax.axhline(max(floor), color="k", ls="--", lw=0.8)
+            ax.annotate("reference's own error (change on halving its step)", (ax.get_xlim()[0], max(floor)),
+                        fontsize=6, xytext=(2, -8), textcoords="offset points")
+        ax.set_title(f"{sc}: error vs cost (Pareto front joined; * default)", fontsize=9)
+        ax.set_xlabel("wall s per simulated s (1 = real time)")
+        ax.set_ylabel("RMS position error, % of cloth size")
+        ax.grid(True, which="both", alpha=0.25)
+        ax.legend(fontsize=6)
+    save_figure(fig, path)
