@@ -1,4 +1,4 @@
-"""The command line: ``wetcloth run``, ``wetcloth scenes``.
+"""The command line: ``wetcloth run``, ``wetcloth scenes``, ``wetcloth app``.
 
 A user's mistake (an unknown scene, a bad key or value, an unwritable output
 folder) exits with status 2 and one line on stderr, never a traceback.
@@ -118,6 +118,12 @@ def cmd_scenes(args) -> int:
     return 0
 
 
+def cmd_app(args) -> int:
+    from wetcloth_app.server import serve  # imported here: the library never imports viser
+
+    return serve(args.scene, args.set, host=args.host, port=args.port)
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         raise UserError(message)
@@ -135,6 +141,13 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="folder for timeseries.csv, final.obj and summary.json")
     r.add_argument("--progress", action="store_true", help="print progress to stderr every 2 s (always on in a terminal)")
     r.set_defaults(func=cmd_run)
+    a = sub.add_parser("app", help="start the web app (a viser server on 127.0.0.1) around a running simulation")
+    a.add_argument("scene", nargs="?", default="one_pinch", help="a scene name or a .toml path (default: one_pinch)")
+    a.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scene key, value in TOML syntax; repeatable")
+    a.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1; 0.0.0.0 shares it)")
+    a.add_argument("--port", type=int, default=8080, help="port (default 8080; the next free one if busy)")
+    a.set_defaults(func=cmd_app)
     s = sub.add_parser("scenes", help="list the built-in scenes")
     s.add_argument("--keys", action="store_true", help="list every scene key with its default and range")
     s.set_defaults(func=cmd_scenes)

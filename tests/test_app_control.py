@@ -1,0 +1,285 @@
+"""The web app's plumbing without a browser: control channel, simulation thread, server, GLB writer.
+
+The laws checked: GUI events reach the solver only between two steps (a
+step never sees its control change under it); events from several threads
+are all applied, each thread's in its order; out-of-range values are clamped
+into the slider's range and unusable ones refused without stopping the
+simulation; a non-finite state pauses the run and never reaches a frame; the
+server listens on loopback unless asked; the GLB the browser gets holds the
+mesh and its colours exactly.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from wetcloth.cli import main, parser
+from wetcloth_app.control import ControlChannel, ControlError
+from wetcloth_app.glb import mesh_glb, srgb_to_linear
+from wetcloth_app.runner import SimulationRunner
+
+SMALL = {"cloth.resolution": 8}
+
+
+def wait_for(predicate, timeout_s=30.0, poll_s=0.01):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(poll_s)
+    return predicate()
+
+
+@pytest.fixture
+def runner():
+    r = SimulationRunner("one_pinch", SMALL, realtime=False)
+    yield r
+    r.stop()
+
+
+def test_event_from_another_thread_reaches_the_solver_between_steps(runner):
+    seen = []
+    solver = runner.sim.solver
+    inner = solver.step
+
+    def step(state_in, state_out, control, dt):
+        before = control.pull_height_m
+        time.sleep(0.002)  # a write from another thread would land inside the step
+        inner(state_in, state_out, control, dt)
+        seen.append((before, control.pull_height_m))
+
+    solver.step = step
+    runner.start()
+    assert wait_for(lambda: len(seen) > 5)
+    t = threading.Thread(target=lambda: runner.channel.set("pull_height_cm", 12.0))
+    t.start()
+    t.join()
+    assert wait_for(lambda: any(b == 0.12 for b, _ in seen))
+    n = len(seen)
+    assert wait_for(lambda: len(seen) > n + 5)
+    snapshot = list(seen)
+    assert all(b == a for b, a in snapshot), "the control changed during a step"
+    first = next(i for i, (b, _) in enumerate(snapshot) if b == 0.12)
+    assert all(b == 0.05 for b, _ in snapshot[:first])  # one_pinch pulls to 5 cm before the event
+    assert all(b == 0.12 for b, _ in snapshot[first:])
+
+
+def test_concurrent_events_from_two_threads_lose_nothing(runner):
+    runner.start()
+    got = []  # appended by the simulation thread only
+    n = 400
+
+    def post(tid):
+        for i in range(n):
+            runner.channel.command("call", lambda r, key=(tid, i): got.append(key))
+            runner.channel.set("pull_height_cm" if tid == 0 else "colouring",
+                               (i % 30) + 0.5 if tid == 0 else ("gap height", "none")[i % 2])
+
+    threads = [threading.Thread(target=post, args=(k,)) for k in (0, 1)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert wait_for(lambda: len(got) == 2 * n)
+    assert sorted(got) == sorted((k, i) for k in (0, 1) for i in range(n))
+    for k in (0, 1):
+        assert [i for tid, i in got if tid == k] == list(range(n)), "a thread's events were reordered"
+    assert wait_for(lambda: runner.applied["pull_height_cm"] == ((n - 1) % 30) + 0.5)
+    assert runner.applied["colouring"] == ("gap height", "none")[(n - 1) % 2]
+    assert wait_for(lambda: runner.sim.control.pull_height_m == (((n - 1) % 30) + 0.5) / 100.0)
+
+
+def test_out_of_range_values_are_clamped_or_refused(runner):
+    ch = runner.channel
+    runner.start()
+    assert ch.set("pull_height_cm", 1e9) == 30.0  # the slider's top
+    assert ch.set("pull_height_cm", -4.0) == 0.0
+    assert ch.set("wetness", 3.0) == 1.0
+    assert ch.set("air_volume_cm3", 1e7) == 2000.0
+    assert ch.settings["resolution"].check("resolution", 10**6) == 100  # (not applied: a 100 x 100 restart)
+    for name, bad in (("pull_height_cm", math.nan), ("pull_height_cm", math.inf), ("wetness", "wet"),
+                      ("wetness", None), ("integrator", "rk4"), ("scene", "../../etc/passwd"),
+                      ("playing", "yes"), ("object", 3)):
+        before = ch.get(name)
+        with pytest.raises(ControlError, match="is not allowed"):
+            ch.set(name, bad)
+        assert ch.get(name) == before
+    assert wait_for(lambda: runner.applied["pull_height_cm"] == 0.0 and runner.applied["wetness"] == 1.0)
+    t0 = runner.sim.state.t_s
+    assert wait_for(lambda: runner.sim.state.t_s > t0 + 0.005), "the simulation stopped"
+    assert runner.alive
+    assert np.isfinite(runner.latest().vertices).all()
+
+
+def test_refused_combination_is_undone_and_reported(runner):
+    runner.start()
+    runner.channel.command("place_pinch", (0.5, 0.5))  # one pinch mode: replaces the pinch (fine)
+    runner.channel.set("pinch_mode", "two points")
+    assert wait_for(lambda: len(runner.sim.model.pinches) == 2)
+    # Both pinches on one spot overlap: the library refuses; the app keeps the last good model.
+    runner.channel.command("move_pinch", (1, tuple(runner.points[0])))
+    assert wait_for(lambda: "Not applied" in runner.latest().message)
+    assert len(runner.sim.model.pinches) == 2 and runner.points[0] != runner.points[1]
+    assert runner.alive
+
+
+def test_non_finite_state_pauses_and_never_reaches_a_frame(runner):
+    solver = runner.sim.solver
+    inner = solver.step
+    calls = []
+
+    def step(state_in, state_out, control, dt):
+        inner(state_in, state_out, control, dt)
+        calls.append(1)
+        if len(calls) == 20:
+            state_out.x[3, 2] = np.nan
+
+    solver.step = step
+    runner.start()
+    assert wait_for(lambda: "non-finite" in runner.latest().message)
+    f = runner.latest()
+    assert not runner.applied["playing"] and not runner.channel.get("playing")
+    assert np.isfinite(f.vertices).all() and np.isfinite(f.dp_kpa).all()
+    assert runner.alive
+    runner.channel.command("reset")
+    runner.channel.set("playing", True)
+    assert wait_for(lambda: runner.sim.finite and runner.sim.state.t_s > 0.01 and runner.latest().message == "")
+
+
+def test_step_button_advances_one_frame_while_paused():
+    r = SimulationRunner("one_pinch", SMALL, realtime=False, playing=False)
+    try:
+        r.start()
+        time.sleep(0.1)
+        assert r.sim.state.t_s == 0.0
+        r.channel.command("step")
+        assert wait_for(lambda: r.sim.state.t_s > 0)
+        time.sleep(0.1)
+        assert r.sim.state.t_s == pytest.approx(1 / 60, abs=r.sim.model.dt_s)
+    finally:
+        r.stop()
+
+
+def test_glb_round_trips_through_trimesh_with_its_vertices_and_colours():
+    import trimesh
+
+    from wetcloth import cloth
+
+    n = 7
+    u, v = np.meshgrid(np.linspace(0, 0.3, n), np.linspace(0, 0.3, n))
+    verts = np.c_[u.ravel(), v.ravel(), 0.01 * np.sin(u.ravel() * 20)]
+    faces = cloth.triangles(n)
+    rng = np.random.default_rng(1)
+    rgb = rng.random((n * n, 3))
+    glb = mesh_glb(verts, faces, rgb)
+    scene = trimesh.load(io.BytesIO(glb), file_type="glb", process=False)
+    (mesh,) = scene.geometry.values()
+    assert len(mesh.vertices) == n * n and len(mesh.faces) == len(faces)
+    np.testing.assert_allclose(mesh.vertices, verts, atol=1e-6)  # float32
+    np.testing.assert_array_equal(mesh.faces, faces)
+    colours = np.asarray(mesh.visual.vertex_attributes["color"])
+    expected = np.round(srgb_to_linear(rgb) * 255)
+    np.testing.assert_allclose(colours[:, :3], expected, atol=1)  # rounding of 8-bit storage
+    assert (colours[:, 3] == 255).all()
+    # sRGB to linear, the IEC 61966-2-1 curve: mid grey 0.5 is 21.4% light.
+    assert srgb_to_linear(0.5) == pytest.approx(0.2140, abs=1e-4)
+    bad = verts.copy()
+    bad[4, 0] = np.inf
+    with pytest.raises(ValueError, match="non-finite"):
+        mesh_glb(bad, faces, rgb)
+
+
+def test_channel_queues_nothing_for_an_unchanged_value():
+    from wetcloth_app.runner import settings
+
+    ch = ControlChannel(settings(("one_pinch",), ("implicit",)), {
+        "scene": "one_pinch", "object": "plane", "wetness": 0.5, "air_volume_cm3": 0.0, "pull_height_cm": 5.0,
+        "pinch_mode": "one point", "integrator": "implicit", "resolution": 12, "colouring": "none",
+        "playing": True, "click_places_pinch": True})
+    ch.set("wetness", 0.5)
+    assert ch.drain() == []
+    ch.set("wetness", 0.7)
+    (e,) = ch.drain()
+    assert (e.kind, e.name, e.value) == ("set", "wetness", 0.7)
+
+
+def _listening_addresses(port: int) -> set[str]:
+    """Local addresses with a socket listening on ``port`` (Linux /proc/net/tcp and tcp6)."""
+    out = set()
+    for path, width in (("/proc/net/tcp", 8), ("/proc/net/tcp6", 32)):
+        try:
+            lines = open(path).read().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            fields = line.split()
+            addr, p = fields[1].split(":")
+            if fields[3] == "0A" and int(p, 16) == port:  # 0A: LISTEN
+                out.add(addr)
+    return out
+
+
+@pytest.mark.skipif(not __import__("os").path.exists("/proc/net/tcp"), reason="needs Linux /proc/net/tcp")
+def test_server_listens_only_on_loopback_by_default():
+    from wetcloth_app.server import App
+
+    assert parser().parse_args(["app"]).host == "127.0.0.1"
+    app = App("one_pinch", SMALL, port=0, playing=False)
+    try:
+        addresses = _listening_addresses(app.port)
+        assert addresses == {"0100007F"}, addresses  # 127.0.0.1, little-endian hex; nothing on 0.0.0.0
+        assert app.url == f"http://127.0.0.1:{app.port}"
+    finally:
+        app.stop()
+
+
+def test_gui_writes_back_a_clamped_value_in_every_handle():
+    from wetcloth_app.server import App
+
+    app = App("one_pinch", SMALL, port=0, playing=False)
+    try:
+        slider, _ = app._handles["pull_height_cm"]
+        slider.value = 75.0  # what a modified client could send; the callback runs synchronously
+        assert slider.value == 30.0 and app.channel.get("pull_height_cm") == 30.0
+        dropdown, _ = app._handles["resolution"]
+        dropdown.value = "lots"
+        assert dropdown.value == str(app.channel.get("resolution"))
+        assert wait_for(lambda: app.runner.sim.control.pull_height_m == 0.30)
+    finally:
+        app.stop()
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["app", "no_such_scene"], "not found"),
+    (["app", "--set", "cloth.wetness=7"], "cloth.wetness"),
+    (["app", "--set", "nonsense"], "SECTION.KEY=VALUE"),
+    (["app", "--port", "70000"], "--port"),
+    (["app", "--port", "eighty"], "--port"),
+])
+def test_bad_scene_or_flag_is_one_line_and_exit_2(argv, words, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert words in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_library_never_imports_viser():
+    import subprocess
+    import sys
+
+    code = ("import sys, wetcloth, wetcloth.cli, wetcloth.solvers; from wetcloth import Simulation; "
+            "Simulation.from_scene('one_pinch', {'cloth.resolution': 4}).step(); print('viser' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
+
+
+def test_sharing_on_the_network_warns():
+    from wetcloth_app.server import host_warning
+
+    assert host_warning("127.0.0.1") is None
+    assert "reachable from the network" in host_warning("0.0.0.0")
