@@ -45,7 +45,7 @@ from .model import build_model
 from .scene import SceneError, load_scene, parse_override
 from .simulation import FRAME_S, Simulation
 
-CONNECT_TIMEOUT_S = 5.0
+CONNECT_TIMEOUT_S = 3.0  # seconds to reach a Dask scheduler
 MAX_DURATION_S = 1e5
 FRAME_PX = (800, 600)
 # wall_s is how long the run took, not an observable of the cloth: it differs between two
@@ -56,6 +56,10 @@ NOT_IN_SUMMARY = ("wall_s",)
 
 class RecordError(SceneError):
     """A user's mistake in a record request (flags, output folder, scheduler): one line, exit status 2."""
+
+
+class WorkerFailed(RuntimeError):
+    """A worker process or a Dask worker died or raised: one line, exit status 1."""
 
 
 # ---------------------------------------------------------------- the plan
@@ -381,8 +385,13 @@ def run_jobs(jobs: list[Job], *, workers: int = 1, client=None,
 
         futures = client.map(run_job, jobs, pure=False)
         try:
-            for fut in as_completed(futures):
-                done(fut.result())
+            for fut in as_completed(futures, loop=client.loop):
+                try:
+                    r = fut.result()
+                except Exception as e:  # noqa: BLE001 - e.g. wetcloth missing on a worker
+                    raise WorkerFailed(f"a Dask worker failed: {type(e).__name__}: {_first_line(e)} "
+                                       "(every worker needs the same wetcloth installed)") from e
+                done(r)
         except BaseException:
             client.cancel(futures)
             raise
@@ -416,7 +425,12 @@ def _run_local(jobs, workers, on_progress, done) -> None:
                 if on_progress is not None:
                     on_progress(i, f)
             for fut in finished:
-                done(fut.result())
+                try:
+                    r = fut.result()
+                except cf.process.BrokenProcessPool as e:
+                    raise WorkerFailed(f"a worker process died ({_first_line(e)}); a script that calls "
+                                       "run_jobs needs `if __name__ == '__main__':`") from e
+                done(r)
     except BaseException:
         for p in list(getattr(pool, "_processes", {}).values()):
             p.terminate()
@@ -430,7 +444,11 @@ def _run_local(jobs, workers, on_progress, done) -> None:
 
 
 def connect(address: str):
-    """A dask.distributed Client for ``address``, or one line saying why not."""
+    """A dask.distributed Client for ``address``, or one line saying why not.
+
+    The scheduler is probed first (a TCP connection, then Dask's handshake, each within
+    CONNECT_TIMEOUT_S): a Client that fails to connect hangs for seconds in its clean-up.
+    """
     try:
         from distributed import Client
     except ImportError:
@@ -440,11 +458,44 @@ def connect(address: str):
 
     # distributed logs each failed connection attempt; the one line below says it all.
     logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    _probe(address)
     try:
         return Client(address, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
-    except Exception as e:  # OSError, TimeoutError, ValueError for a malformed address, ...
-        reason = (str(e).strip().splitlines() or [type(e).__name__])[0]
-        raise RecordError(f"--scheduler {address}: cannot reach the Dask scheduler ({reason})") from None
+    except Exception as e:  # noqa: BLE001 - any failure here is the scheduler's, told in one line
+        raise RecordError(f"--scheduler {address}: cannot reach the Dask scheduler ({_first_line(e)})") from None
+
+
+def _probe(address: str) -> None:
+    import asyncio
+    import socket
+
+    from distributed.comm import connect as comm_connect
+
+    def fail(reason: str) -> RecordError:
+        return RecordError(f"--scheduler {address}: cannot reach the Dask scheduler ({reason}); "
+                           "expected the address of a running scheduler, e.g. tcp://HOST:8786")
+
+    m = re.fullmatch(r"tcp://\[?([^\]]+?)\]?:(\d+)", address.strip())
+    if m:
+        try:
+            socket.create_connection((m.group(1), int(m.group(2))), timeout=CONNECT_TIMEOUT_S).close()
+        except (OSError, OverflowError, ValueError) as e:
+            raise fail(getattr(e, "strerror", None) or _first_line(e)) from None
+
+    async def handshake():
+        comm = await comm_connect(address, timeout=CONNECT_TIMEOUT_S)
+        await comm.close()
+
+    try:
+        asyncio.run(handshake())
+    except (OSError, ValueError, TypeError) as e:
+        raise fail(_first_line(e)) from None
+    except Exception:  # noqa: BLE001 - something answered, but not a Dask scheduler
+        raise fail("something answered, but not a Dask scheduler") from None
+
+
+def _first_line(e: BaseException) -> str:
+    return (str(e).strip().splitlines() or [type(e).__name__])[0]
 
 
 # ---------------------------------------------------------------- writing
@@ -603,6 +654,9 @@ def cmd_record(args) -> int:
     t0 = time.perf_counter()
     try:
         results = _run_with_bar(jobs, out, workers, client)
+    except WorkerFailed as e:
+        print(f"wetcloth: {e}", file=sys.stderr)
+        return 1
     finally:
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
