@@ -63,7 +63,7 @@ def add_parser(sub) -> None:
     common(e, plot=False)
     e.add_argument("--quick", action="store_true", help="resolution 10 only, short runs (what CI runs)")
     e.add_argument("--resolutions", nargs="+", type=int, metavar="N", help="points per side (default 10 50)")
-    e.add_argument("--seconds", type=float, default=None, help="simulated seconds per corner (default 0.5, --quick 0.15)")
+    e.add_argument("--seconds", type=float, default=None, help="simulated seconds per corner (default 0.5, --quick 0.1)")
     e.set_defaults(func=_lazy("extremes"))
 
 

@@ -3,15 +3,16 @@
 Corners: wetness {0, 1} x trapped air {0, 2000 cm^3} x pull height
 {0, 0.30 m} x resolution {10, 50}, on the thesis's sealed one-pinch scene
 (``thesis_one_pinch_0cm3``: no leak, no entry pressure, the harshest air).
-The pinch rises at 1 m/s (3 m/s in ``--quick``) so that it reaches 0.30 m
-within the run. Each integrator runs at its default step and at its largest
-accepted one (its ``max_dt_s`` if it declares one, else the largest
-``solver.dt_s`` the schema accepts). Reported per run: finite or not, the
-largest spring stretch, the deepest penetration into the object (after each
-step) and the Boyle residual max |P V - K| / K over the sealed pockets holding
-air, each the worst over the run. A run takes at least three steps. An integrator that
-refuses a step (the symplectic substep cap) says so; that is not a failure.
-The command exits 1 if any run goes non-finite.
+The pinch rises at 1 m/s (3 m/s in ``--quick``, whose runs last 0.1 s) so
+that it reaches 0.30 m within the run. Each integrator runs at its default
+step and at its largest accepted one (its ``max_dt_s`` if it declares one,
+else the largest ``solver.dt_s`` the schema accepts). Reported per run:
+finite or not, the largest spring stretch, the deepest penetration into the
+object (after each step) and the Boyle residual max |P V - K| / K over the
+sealed pockets holding air, each the worst over the run. A run takes at
+least three steps (two in ``--quick``). An integrator that refuses a step
+(the symplectic substep cap) says so; that is not a failure. The command
+exits 1 if any run goes non-finite.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ SCENE = "thesis_one_pinch_0cm3"
 WETNESS = (0.0, 1.0)
 AIR_CM3 = (0.0, 2000.0)
 HEIGHT_M = (0.0, 0.30)
-MIN_STEPS = 3  # a run at the largest step takes at least this many steps
+MIN_STEPS = 3  # a run at the largest step takes at least this many steps (--quick: 2)
 
 
 def boyle_residual(state) -> float | None:
@@ -46,7 +47,7 @@ def boyle_residual(state) -> float | None:
 
 
 def corner(integrator: str, resolution: int, wetness: float, air_cm3: float, height_m: float, dt_s: float | None,
-           seconds: float, speed_m_s: float) -> dict:
+           seconds: float, speed_m_s: float, min_steps: int = MIN_STEPS) -> dict:
     over = {"solver.integrator": integrator, "cloth.resolution": resolution, "cloth.wetness": wetness,
             "air.initial_volume_cm3": air_cm3, "pull.height_m": height_m, "pull.speed_m_s": speed_m_s}
     if dt_s is not None:
@@ -58,7 +59,7 @@ def corner(integrator: str, resolution: int, wetness: float, air_cm3: float, hei
         sim = Simulation.from_scene(SCENE, over)
         m = sim.model
         row["dt_s"] = m.dt_s
-        steps = max(MIN_STEPS, int(np.floor(seconds / m.dt_s + 1e-9)))
+        steps = max(min_steps, int(np.floor(seconds / m.dt_s + 1e-9)))
         free = ~np.asarray(m.pinned)
         stretch, pen, boyle = 0.0, 0.0, None
         with np.errstate(all="ignore"):
@@ -92,7 +93,7 @@ def corner(integrator: str, resolution: int, wetness: float, air_cm3: float, hei
 def run(args) -> int:
     quick = args.quick
     resolutions = positive_ints("--resolutions", args.resolutions) if args.resolutions else ([10] if quick else [10, 50])
-    seconds = positive_float("--seconds", args.seconds, 100.0) if args.seconds is not None else (0.15 if quick else 0.5)
+    seconds = positive_float("--seconds", args.seconds, 100.0) if args.seconds is not None else (0.1 if quick else 0.5)
     speed = 3.0 if quick else 1.0
     names = [n for n in integrators(args.integrators) if schema_accepts(n)]
     if not names:
@@ -107,7 +108,7 @@ def run(args) -> int:
                     for a in AIR_CM3:
                         for h in HEIGHT_M:
                             try:
-                                row = corner(name, n, w, a, h, step, seconds, speed)
+                                row = corner(name, n, w, a, h, step, seconds, speed, 2 if quick else MIN_STEPS)
                             except Exception as e:  # a bug in an integrator: reported, and the exit status says so
                                 row = {"table": "extremes", "integrator": name, "n": n, "wetness": w, "air_cm3": a,
                                        "pull_height_m": h, "step": "largest" if step else "default", "dt_s": step,
