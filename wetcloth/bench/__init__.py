@@ -34,6 +34,8 @@ def add_parser(sub) -> None:
                    help="wall-time cap per measurement (default 30 s, --quick 1.5 s)")
     s.add_argument("--repeats", type=int, default=None, help="timed windows per measurement (median; default 3)")
     s.add_argument("--no-effects", action="store_true", help="skip the per-effect cost table")
+    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="extra scene override for every run (TOML value), e.g. cloth.wetness=0; repeatable")
     s.set_defaults(func=_lazy("speed"))
 
     p = bs.add_parser("peer", help="the same cloth in Bullet through pybullet (optional extra 'peers')")

@@ -22,7 +22,7 @@ import math
 import statistics
 import time
 
-from ..scene import SceneError
+from ..scene import SceneError, load_scene, parse_override
 from ..simulation import Simulation
 from .common import (FRAME_S, BenchError, Output, default_integrator, integrators, is_default, positive_float,
                      positive_ints, save_figure, pyplot, schema_accepts)
@@ -124,8 +124,14 @@ def run(args) -> int:
             raise BenchError(f"--repeats {args.repeats} is not allowed: expected an integer in [1, 50]")
         cfg["repeats"] = args.repeats
     names = integrators(args.integrators)
+    extra = {}
+    for text in getattr(args, "set", None) or []:
+        sec, key, value = parse_override(text)
+        extra[f"{sec}.{key}"] = value
+    if extra:
+        load_scene(args.scene, {"cloth.resolution": cfg["resolutions"][0], **extra})  # a bad key or value: exit 2 now
     out = Output("speed", args.json, args.out, args.plot)
-    out.note(f"bench speed: scene {args.scene}, integrators {', '.join(names)} (default {default_integrator()}), "
+    out.note(f"bench speed: scene {args.scene}{f' {extra}' if extra else ''}, integrators {', '.join(names)} (default {default_integrator()}), "
              f"warm-up {cfg['warmup_s']} s, {cfg['repeats']} windows of {cfg['window_s']} s (median), "
              f"wall cap {cfg['max_wall_s']} s per measurement")
     rows, effect_rows = [], []
@@ -133,7 +139,7 @@ def run(args) -> int:
         for name in names:
             try:
                 row, sim = measure(args.scene, name, n, cfg["warmup_s"], cfg["window_s"], cfg["repeats"],
-                                   cfg["min_steps"], cfg["max_wall_s"])
+                                   cfg["min_steps"], cfg["max_wall_s"], extra)
             except Exception as e:  # an integrator's bug is reported in its row; the others still run
                 row, sim = {"table": "speed", "scene": args.scene, "n": n, "n_points": n * n, "integrator": name,
                             "is_default": is_default(name), "thesis_fps": THESIS_FPS.get(n * n), "status": "error",
