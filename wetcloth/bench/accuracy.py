@@ -29,6 +29,7 @@ physics recomputes them.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import inspect
 import json
@@ -54,6 +55,8 @@ FULL = dict(scenes=["one_pinch", "thesis_one_pinch_400cm3"], resolutions=[20, 30
 QUICK = dict(scenes=["one_pinch"], resolutions=[10], seconds=0.1, sample_s=0.05, ref_dt_s=5e-4, ref_cg_tolerance=1e-6,
              steps=[1 / 240, 1 / 60], grid_resolution=14, max_run_s=20.0)
 OBSERVABLES = ("gap_volume_cm3", "suction_pa", "pull_force_n")
+# below these the reference's observable is taken as absent (no relative error is reported)
+OBSERVABLE_FLOORS = {"gap_volume_cm3": 0.01, "suction_pa": 1.0, "pull_force_n": 1e-4}
 PHYSICS_SOURCES = ["model.py", "scene.py", "state.py", "control.py", "cloth.py", "colliders.py", "mesh_collider.py",
                    "simulation.py", "observables.py", "forces", "solvers/base.py"]
 
@@ -99,7 +102,7 @@ def sampled_run(scene: str, overrides: dict, times: np.ndarray, max_run_s: float
                     break
     return {"times": times, "x": X, "obs": O, "wall_s": sim.wall_s, "sim_s": sim.state.t_s, "status": status,
             "note": note, "dt_s": m.dt_s, "size_m": m.size_m, "n": m.n,
-            "iterations": getattr(sim.solver, "iterations", None)}
+            **{k: int(getattr(sim.solver, k)) for k in KNOBS if f"solver.{k}" in integrator_knobs(overrides["solver.integrator"])}}
 
 
 # -- the reference cache ------------------------------------------------------------------------------------------
@@ -174,7 +177,7 @@ def observable_errors_pct(run_obs: np.ndarray, ref_obs: np.ndarray) -> dict:
     for j, name in enumerate(OBSERVABLES):
         scale = float(np.max(np.abs(ref_obs[:, j])))
         out[name] = (float(np.sqrt(np.mean((run_obs[:, j] - ref_obs[:, j]) ** 2))) / scale * 100
-                     if scale > 1e-12 else None)
+                     if scale > OBSERVABLE_FLOORS[name] else None)
     return out
 
 
@@ -195,48 +198,85 @@ def height_field_error_pct(coarse: dict, fine: dict) -> float:
 
 
 # -- the sweep --------------------------------------------------------------------------------------------------------
-def uses_iterations(name: str) -> int | None:
-    """The default ``solver.iterations`` of an integrator that uses that key (None when it does not)."""
-    if "iterations" not in SCHEMA["solver"]:
-        return None
+KNOBS = ("substeps", "iterations")  # integer solver keys an integrator may use besides solver.dt_s
+
+
+def integrator_knobs(name: str) -> dict:
     try:
-        probe = Simulation.from_scene("one_pinch", {"solver.integrator": name, "cloth.resolution": 4,
-                                                    "solver.iterations": 7})
-        base = Simulation.from_scene("one_pinch", {"solver.integrator": name, "cloth.resolution": 4})
+        return integrator_defaults(name)
     except SceneError:
-        return None
-    if getattr(probe.solver, "iterations", None) != 7:
-        return None
-    default = getattr(base.solver, "iterations", None)
-    return int(default) if isinstance(default, (int, np.integer)) and default > 0 else None
+        return {}
+
+
+@functools.lru_cache(maxsize=None)
+def integrator_defaults(name: str) -> dict:
+    """An integrator's default settings: ``solver.dt_s`` and each integer knob of the solver schema it uses.
+
+    A knob counts as used when setting it to 7 shows up as the solver's attribute of that name.
+    """
+    base = Simulation.from_scene("one_pinch", {"solver.integrator": name, "cloth.resolution": 4})
+    out = {"solver.dt_s": base.model.dt_s}
+    for knob in KNOBS:
+        if knob not in SCHEMA["solver"]:
+            continue
+        try:
+            probe = Simulation.from_scene("one_pinch", {"solver.integrator": name, "cloth.resolution": 4,
+                                                        f"solver.{knob}": 7})
+        except SceneError:
+            continue
+        value = getattr(base.solver, knob, None)
+        if getattr(probe.solver, knob, None) == 7 and isinstance(value, (int, np.integer)) and value > 0:
+            out[f"solver.{knob}"] = int(value)
+    return out
+
+
+def _levels(default: int, factors) -> list[int]:
+    return sorted({max(1, int(round(default * f))) for f in factors})
 
 
 def settings_for(name: str, steps: list[float]) -> list[dict]:
-    """The (dt, iterations) settings an integrator is measured at."""
-    cls = SOLVERS[name]
-    default_dt = None
-    if callable(getattr(cls, "substeps", None)):
-        return [{}]  # substeps to its stable step: dt_s only sets how often it reports
-    its = uses_iterations(name)
-    dts = list(steps)
+    """The settings an integrator is measured at (each a dict of scene overrides; {} = its defaults).
+
+    * one that substeps to its stable step (a ``substeps`` method: ``symplectic``): its defaults only;
+    * one with a ``solver.substeps`` knob: its default step, the substeps from a tenth to four times
+      the default, the step halved and doubled, and more ``solver.iterations`` at the default and
+      half the substeps;
+    * otherwise the steps in ``steps`` (and its default step), times the ``solver.iterations`` levels
+      (half, default, double) where it has that knob.
+    """
+    if callable(getattr(SOLVERS[name], "substeps", None)):
+        return [{}]
     try:
-        default_dt = Simulation.from_scene("one_pinch", {"solver.integrator": name, "cloth.resolution": 4}).model.dt_s
+        d = integrator_defaults(name)
     except SceneError:
-        pass
-    if default_dt is not None and all(abs(default_dt - d) > 1e-12 for d in dts):
-        dts.append(default_dt)
-    dts.sort()
-    if its is None:
-        return [{"solver.dt_s": d} for d in dts]
-    levels = sorted({max(1, its // 2), its, 2 * its})
-    return [{"solver.dt_s": d, "solver.iterations": i} for d in dts for i in levels]
+        return [{}]
+    dt = d["solver.dt_s"]
+    out = []
+    if "solver.substeps" in d:
+        sub = d["solver.substeps"]
+        out += [{"solver.substeps": s} for s in _levels(sub, (0.1, 0.2, 0.5, 1, 2, 4))]
+        out += [{"solver.dt_s": f * dt} for f in (0.5, 2.0) if f * dt <= SCHEMA["solver"]["dt_s"].hi]
+        if "solver.iterations" in d:
+            its = d["solver.iterations"]
+            out += [{"solver.substeps": s, "solver.iterations": i} for s in _levels(sub, (0.5, 1))
+                    for i in _levels(its, (2, 4))]
+        return out
+    dts = sorted(set(list(steps) + [dt]))
+    if "solver.iterations" in d:
+        its = d["solver.iterations"]
+        return [{"solver.dt_s": t, "solver.iterations": i} for t in dts for i in _levels(its, (0.5, 1, 2))]
+    return [{"solver.dt_s": t} for t in dts]
 
 
-def label(setting: dict, dt_s: float) -> str:
-    inv = 1.0 / dt_s
-    s = f"1/{inv:.0f} s" if abs(inv - round(inv)) < 1e-6 else f"{dt_s * 1e3:g} ms"
-    if "solver.iterations" in setting:
-        s += f", {setting['solver.iterations']} it"
+def label(run: dict) -> str:
+    """The settings a run used, e.g. '1/60 s x 10 sub, 1 it'."""
+    dt = run["dt_s"]
+    inv = 1.0 / dt
+    s = f"1/{inv:.0f} s" if abs(inv - round(inv)) < 1e-6 else f"{dt * 1e3:.3g} ms"
+    if run.get("substeps"):
+        s += f" x {run['substeps']} sub"
+    if run.get("iterations"):
+        s += f", {run['iterations']} it"
     return s
 
 
@@ -295,17 +335,16 @@ def run(args) -> int:
                         r = {"status": "skipped", "note": str(e), "dt_s": setting.get("solver.dt_s")}
                     except Exception as e:  # an integrator's bug: reported in its row, and in the exit status
                         r = {"status": "error", "note": f"{type(e).__name__}: {e}", "dt_s": setting.get("solver.dt_s")}
+                    eff = {**integrator_knobs(name), **setting}  # the settings this run uses
                     row = {"table": "accuracy", "scene": sc, "n": n, "n_points": n * n, "integrator": name,
-                           "is_default": is_default(name), "default_settings": not setting, "status": r["status"],
-                           "note": r.get("note", ""), "dt_s": r.get("dt_s"),
-                           "iterations": setting.get("solver.iterations", r.get("iterations"))}
-                    if not setting and r.get("dt_s"):
-                        row["default_settings"] = True
+                           "is_default": is_default(name), "status": r["status"], "note": r.get("note", ""),
+                           "dt_s": r.get("dt_s") or eff.get("solver.dt_s"),
+                           **{k: r.get(k, eff.get(f"solver.{k}")) for k in KNOBS if f"solver.{k}" in eff},
+                           "default_settings": all(eff[k] == v for k, v in integrator_knobs(name).items())}
                     if r["status"] == "ok":
                         row.update(s_per_sim_s=r["wall_s"] / r["sim_s"], position_error_pct=position_error_pct(r, ref),
                                    **{f"{k}_error_pct": v for k, v in observable_errors_pct(r["obs"], ref["obs"]).items()})
-                    row["label"] = label(setting, row["dt_s"]) if row.get("dt_s") else "default"
-                    row["default_settings"] = _is_default_setting(name, setting, row)
+                    row["label"] = label(row) if row.get("dt_s") else "default"
                     sweep_rows.append(row)
                     out.row(row)
                     if not args.json:
@@ -336,20 +375,6 @@ def run(args) -> int:
         out.note(f"plot: {out.plot_path}")
     out.finish()
     return 1 if any(r["status"] in ("error", "non-finite") for r in sweep_rows) else 0
-
-
-def _is_default_setting(name: str, setting: dict, row: dict) -> bool:
-    if not setting:
-        return True
-    try:
-        default = Simulation.from_scene("one_pinch", {"solver.integrator": name, "cloth.resolution": 4})
-    except SceneError:
-        return False
-    if abs(default.model.dt_s - setting.get("solver.dt_s", default.model.dt_s)) > 1e-12:
-        return False
-    if "solver.iterations" in setting:
-        return setting["solver.iterations"] == getattr(default.solver, "iterations", None)
-    return True
 
 
 def _tables(out, cfg, conv_rows, sweep_rows, grid_rows) -> None:
