@@ -60,7 +60,7 @@ def measure(scene: str, integrator: str, resolution: int, warmup_s: float, windo
             t0 = time.perf_counter()
             sim.step()
             step_walls.append(time.perf_counter() - t0)
-            if time.perf_counter() - t_start > max_wall_s:
+            if sim.state.t_s < warmup_s - 1e-12 and time.perf_counter() - t_start > max_wall_s:
                 notes.append(f"warm-up cut at t = {sim.state.t_s:.3g} s (wall cap {max_wall_s:g} s)")
                 break
         if not step_walls:
