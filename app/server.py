@@ -102,7 +102,7 @@ class App:
     def _setup_scene(self) -> None:
         s = self.server
         s.scene.set_up_direction("+z")
-        s.initial_camera.position = (0.32, -0.42, 0.30)
+        s.initial_camera.position = (0.24, -0.32, 0.24)
         s.initial_camera.look_at = (0.0, 0.0, 0.02)
         frame = self.runner.latest()
         self.cloth = s.scene.add_glb("/cloth", self._cloth_glb(frame))
