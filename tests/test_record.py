@@ -171,7 +171,7 @@ def assert_one_line(rc, out, err, *fragments):
 def test_bad_arguments_one_line_exit_2(tmp_path, capsys, flags, fragments):
     out = tmp_path / "rec"
     assert_one_line(*cli(capsys, "record", "one_pinch", *FAST, "--seconds", "0.1", *flags, "--out", out), *fragments)
-    assert not out.exists() or not any(out.iterdir())  # refused before any work
+    assert not out.exists()  # refused before any work, the folder not even made
 
 
 def test_unwritable_or_non_empty_out_dir(tmp_path, capsys):

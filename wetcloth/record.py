@@ -646,8 +646,13 @@ def cmd_record(args) -> int:
     at = parse_times(args.at)
     planned = plan_variants(args.scene, args.set, args.vary)
     jobs = make_jobs(planned, args.seconds, at, camera)
-    out = prepare_out_dir(args.out, args.force)
     client = connect(args.scheduler) if args.scheduler else None
+    try:
+        out = prepare_out_dir(args.out, args.force)
+    except RecordError:
+        if client is not None:
+            client.close()
+        raise
     workers = args.workers or os.cpu_count() or 1
 
     old_term = signal.signal(signal.SIGTERM, _raise_terminated) if _main_thread() else None
@@ -681,7 +686,7 @@ def _run_with_bar(jobs: list[Job], out: Path, workers: int, client) -> list[Resu
     fractions = [0.0] * len(jobs)
     done = [0]
     with tqdm(total=round(len(jobs) * duration, 3), unit="sim s", desc="record", file=sys.stderr,
-              disable=None, bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} sim s [{elapsed}<{remaining}] {postfix}") as bar:
+              disable=None, bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} sim s [{elapsed}<{remaining}]{postfix}") as bar:
         bar.set_postfix_str(f"0/{len(jobs)} variants")
 
         def on_progress(i: int, f: float) -> None:

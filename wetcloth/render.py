@@ -205,3 +205,34 @@ def curves_figure(series: list[dict], *, x_key: str) -> bytes:
 
 def _num(v) -> float:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
+
+
+def _benchmark(resolutions=(30, 50), repeats: int = 3) -> None:
+    """``python -m wetcloth.render``: seconds per rendered frame (800 x 600 PNG) at each cloth resolution.
+
+    The cloth is a one-pinch tent after 0.3 s of simulation, so the frame has real relief and colours.
+    """
+    import time
+
+    from .simulation import Simulation
+
+    print("| resolution | triangles | s per frame (best of %d) | s per frame (mean) |" % repeats)
+    print("|---|---|---|---|")
+    for n in resolutions:
+        sim = Simulation.from_scene("thesis_one_pinch_400cm3", {"cloth.resolution": n})
+        sim.advance(0.3, record=False)
+        x, tris = sim.mesh()
+        dp = sim.pressure_difference_pa()
+        render_frame(x, tris, dp)  # warm-up: fonts, colour maps
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            render_frame(x, tris, dp, title="benchmark")
+            times.append(time.perf_counter() - t0)
+        print(f"| {n} | {len(tris)} | {min(times):.3f} | {sum(times) / len(times):.3f} |")
+
+
+if __name__ == "__main__":
+    import sys
+
+    _benchmark(tuple(int(a) for a in sys.argv[1:]) or (30, 50))
