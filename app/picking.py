@@ -26,7 +26,8 @@ def ray_hit_uv(vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray, origin, 
     q = np.cross(s, e1)
     v = (q @ d) * inv
     t = (e2 * q).sum(axis=1) * inv
-    hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+    eps = 1e-9  # a ray through an edge or a vertex hits the triangles that share it
+    hit = ok & (u >= -eps) & (v >= -eps) & (u + v <= 1 + eps) & (t > 0)
     if not hit.any():
         return None
     k = np.flatnonzero(hit)[np.argmin(t[hit])]

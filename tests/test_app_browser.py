@@ -110,3 +110,7 @@ def test_two_tabs_see_the_same_slider_value(page, app, context):
         assert ok, "the simulation did not get the new wetness"
     finally:
         other.close()
+    # A closed tab leaves the server healthy: the first tab still follows the simulation.
+    t0 = browser.readout(page, "Simulated time (s)")
+    ok, _ = browser.wait_until(lambda: browser.readout(page, "Simulated time (s)") > t0, TIMEOUT_S)
+    assert ok and app.runner.alive and app._streamer.is_alive()

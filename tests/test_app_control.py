@@ -283,3 +283,45 @@ def test_sharing_on_the_network_warns():
 
     assert host_warning("127.0.0.1") is None
     assert "reachable from the network" in host_warning("0.0.0.0")
+
+
+def test_python_m_starts_prints_the_url_and_ctrl_c_stops_cleanly():
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    p = subprocess.Popen([sys.executable, "-m", "wetcloth_app", "one_pinch", "--set", "cloth.resolution=6",
+                          "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        line = p.stdout.readline()  # blocks until the server is up
+        assert "serving at http://127.0.0.1:" in line, line + p.stderr.read()
+        time.sleep(0.5)
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=20)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 0, err
+    assert "Traceback" not in err and "stopping" in err
+
+
+def test_a_click_ray_finds_the_cloth_coordinates_it_hits():
+    from wetcloth import cloth
+    from wetcloth_app.picking import ray_hit_uv
+
+    n = 11
+    uv = np.stack(np.meshgrid(np.linspace(0, 1, n), np.linspace(0, 1, n), indexing="xy"), -1).reshape(-1, 2)
+    verts = np.c_[uv * 0.3 - 0.15, np.full(n * n, 0.02)]  # a 30 cm cloth, flat, 2 cm up
+    faces = cloth.triangles(n)
+    # Slanted rays through (x, y, 0.02) hit u = (x + 0.15) / 0.3, v = (y + 0.15) / 0.3, between
+    # grid points (interpolated) and exactly on one (a vertex shared by six triangles).
+    for x, y in ((0.0412, -0.0733), (0.03, -0.06)):
+        target = np.array([x, y, 0.02])
+        origin = target + np.array([0.2, 0.1, 0.5])
+        u, v = ray_hit_uv(verts, faces, uv, origin, target - origin)
+        assert (u, v) == pytest.approx(((x + 0.15) / 0.3, (y + 0.15) / 0.3), abs=1e-9)
+    assert ray_hit_uv(verts, faces, uv, origin, origin - target) is None  # pointing away
+    assert ray_hit_uv(verts, faces, uv, (1.0, 1.0, 0.5), (0.0, 0.0, -1.0)) is None  # beside the cloth
+    assert ray_hit_uv(verts, faces, uv, origin, (np.nan, 0, 1)) is None
