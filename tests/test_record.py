@@ -83,7 +83,7 @@ def test_two_variants_write_every_output(tmp_path, capsys):
         samples = mesh.GetPointsAttr().GetTimeSamples()
         assert len(samples) == n_frames + 1  # the start state and every row
         assert stage.GetTimeCodesPerSecond() == pytest.approx(60.0)
-        assert samples[-1] == pytest.approx(seconds / FRAME_S)
+        assert samples == [float(k) for k in range(n_frames + 1)]  # whole frames, 60 per second
         points = np.array(mesh.GetPointsAttr().Get(samples[-1]))
         assert points.shape == (8 * 8, 3)
         last = ts[-1]

@@ -274,10 +274,26 @@ def run_job(job: Job, sim: Simulation | None = None, progress: Callable[[float],
             s["x"], triangles, s["dp_pa"], camera=job.camera, box=box, norm=norm,
             title=f"{job.label}\n{panel_caption(s)}", size_px=job.frame_px)
         render_s.append(time.perf_counter() - t_r)
-    usd_bytes = animated_mesh_bytes(triangles, (t_rel / FRAME_S).tolist(), frames_x, frames_dp, norm=norm)
+    usd_bytes = animated_mesh_bytes(triangles, time_codes(t_rel), frames_x, frames_dp, norm=norm)
     return Result(job.index, job.name, job.label, dict(job.values), rows, summary, bool(summary["finite"]),
                   float(sim.model.atmospheric_pressure_pa), triangles, box, snapshots, frames, usd_bytes,
                   time.perf_counter() - t_wall, render_s)
+
+
+def time_codes(t_rel_s) -> list[float]:
+    """USD time codes (60 per second) for frames at ``t_rel_s`` seconds after the start.
+
+    A row is taken at the first solver step on or after each 1/60 s, so its time is up to one
+    step past the frame: it gets the frame's whole number, which a 3-D package plays without
+    interpolating. A time further from a whole frame (a last, partial frame) keeps its exact code.
+    """
+    codes: list[float] = []
+    for t in t_rel_s:
+        exact = float(t) / FRAME_S
+        whole = float(round(exact))
+        code = whole if abs(exact - whole) < 0.25 else exact
+        codes.append(code if not codes or code > codes[-1] else exact)
+    return codes
 
 
 def animated_mesh_bytes(triangles, time_codes, points, dp_pa, *, norm) -> bytes:
