@@ -592,10 +592,9 @@ def write_figures(out: Path, results: list[Result], camera) -> None:
     atomic_write(out / "curves.png", render.curves_figure(series, x_key="pull_height_m" if by_height else "t_s"))
     box = np.array([np.min([r.box[0] for r in results], axis=0), np.max([r.box[1] for r in results], axis=0)])
     norm = render.pressure_norm(max(float(np.max(np.abs(s["dp_pa"]))) for r in results for s in r.snapshots))
-    panels = [[{"x": s["x"], "dp_pa": s["dp_pa"], "title": f"{r.label}\n{panel_caption(s)}"} for s in r.snapshots]
-              for r in results]
-    atomic_write(out / "comparison.png", render.comparison_figure(panels, results[0].triangles, camera=camera,
-                                                                  box=box, norm=norm))
+    panels = [[{"x": s["x"], "triangles": r.triangles, "dp_pa": s["dp_pa"], "title": f"{r.label}\n{panel_caption(s)}"}
+               for s in r.snapshots] for r in results]
+    atomic_write(out / "comparison.png", render.comparison_figure(panels, camera=camera, box=box, norm=norm))
 
 
 def _height_range(rows) -> float:

@@ -29,7 +29,7 @@ CMAP = "coolwarm"  # blue: suction (P_in < P_o), red: overpressure
 LIGHT_DIR = np.array([-1.0, -0.3, 0.9]) / np.linalg.norm([-1.0, -0.3, 0.9])  # towards the light
 AMBIENT = 0.3  # share of the colour a face turned away from the light keeps
 DPI = 100
-ZOOM = 1.2  # matplotlib's default 3-D view leaves a wide empty margin; this fills the panel
+ZOOM = 1.0  # matplotlib fits the whole box in the axes at 1; more clips the cloth's corners
 
 
 @dataclass(frozen=True)
@@ -144,8 +144,8 @@ def render_frame(vertices, triangles, dp_pa, *, camera: Camera = Camera(), box=N
 PANEL_PX = (360, 280)
 
 
-def comparison_figure(panels: list[list[dict]], triangles, *, camera: Camera, box, norm: Normalize) -> bytes:
-    """A grid of cloths, ``panels[row][col]`` = {"x": (N,3), "dp_pa": (N,), "title": str}; one shared colour bar.
+def comparison_figure(panels: list[list[dict]], *, camera: Camera, box, norm: Normalize) -> bytes:
+    """A grid of cloths, ``panels[row][col]`` = {"x": (N,3), "triangles": (T,3), "dp_pa": (N,), "title": str}.
 
     Every panel has the same camera, box and colour scale, so rows compare directly.
     The figure is exactly ``cols * PANEL_PX[0] + colour bar`` wide and ``rows * PANEL_PX[1]`` high.
@@ -162,7 +162,7 @@ def comparison_figure(panels: list[list[dict]], triangles, *, camera: Camera, bo
             left = j * PANEL_PX[0] / w_px
             bottom = 1.0 - (i + 1) / rows
             ax = fig.add_axes((left, bottom, PANEL_PX[0] / w_px, 0.84 / rows), projection="3d")  # room for the title
-            draw_cloth(ax, p["x"], triangles, p["dp_pa"], norm=norm, camera=camera, box=box, title=p["title"])
+            draw_cloth(ax, p["x"], p["triangles"], p["dp_pa"], norm=norm, camera=camera, box=box, title=p["title"])
             axes.append(ax)
     cax = fig.add_axes((plot_w + 0.15 * bar_px / w_px, 0.15, 0.18 * bar_px / w_px, 0.7))
     cb = fig.colorbar(ScalarMappable(norm=norm, cmap=_cmap()), cax=cax)
