@@ -456,6 +456,12 @@ def _plot(rows, conv_rows, path) -> None:
                 for p in front:
                     ax.annotate(p[2] + (" *" if p[3] else ""), (p[0], p[1]), fontsize=6, xytext=(3, 3),
                                 textcoords="offset points")
+                for p in pts:
+                    if p[3]:  # the integrator's defaults, on the front or not
+                        ax.loglog([p[0]], [p[1]], "*", color=c, ms=11, mec="k", mew=0.5)
+                        if p not in front:
+                            ax.annotate(p[2] + " *", (p[0], p[1]), fontsize=6, xytext=(3, 3),
+                                        textcoords="offset points")
         ax.axhline(1.0, color="grey", ls=":", lw=0.8)
         ax.axvline(1.0, color="grey", ls=":", lw=0.8)
         floor = [c["position_change_pct"] for c in conv_rows if c["scene"] == sc]
@@ -463,7 +469,7 @@ def _plot(rows, conv_rows, path) -> None:
             ax.axhline(max(floor), color="k", ls="--", lw=0.8)
             ax.annotate("reference's own error (change on halving its step)", (ax.get_xlim()[0], max(floor)),
                         fontsize=6, xytext=(2, -8), textcoords="offset points")
-        ax.set_title(f"{sc}: error vs cost (Pareto front joined; * default)", fontsize=9)
+        ax.set_title(f"{sc}: error vs cost (Pareto front joined; star: defaults)", fontsize=9)
         ax.set_xlabel("wall s per simulated s (1 = real time)")
         ax.set_ylabel("RMS position error, % of cloth size")
         ax.grid(True, which="both", alpha=0.25)
