@@ -52,11 +52,6 @@ def schema_accepts(name: str) -> bool:
     return choices is None or name in choices
 
 
-def has_iterations_key() -> bool:
-    """Whether the scene schema has a ``solver.iterations`` knob (an integrator's inner iterations)."""
-    return "iterations" in SCHEMA["solver"]
-
-
 def largest_accepted_dt_s(name: str) -> float:
     """The largest step an integrator accepts: its ``max_dt_s`` if it declares one, else the schema's bound."""
     declared = getattr(SOLVERS[name], "max_dt_s", None)
