@@ -157,6 +157,4 @@ def test_peer_without_pybullet_says_how_to_get_it(capsys, monkeypatch):
     (["bench", "peer", "--resolution", "1"], "--resolution"),
 ])
 def test_bad_flags_exit_2_with_one_line(capsys, argv, fragment):
-    if argv[:2] == ["bench", "peer"]:
-        pytest.importorskip("pybullet", reason="without pybullet, peer stops first to say how to get it")
     assert_user_error(*cli(capsys, *argv), fragment)

@@ -179,7 +179,6 @@ def compare(scene: str, resolution: int, dt_s: float, seconds: float, rounds: in
 
 
 def run(args) -> int:
-    _pybullet()  # says how to get it before anything else runs
     if not 2 <= args.resolution <= 500:
         raise BenchError(f"--resolution {args.resolution} is not allowed: expected an integer in [2, 500]")
     seconds = positive_float("--seconds", args.seconds, 1000.0)
@@ -190,6 +189,7 @@ def run(args) -> int:
     if not 1 <= args.rounds <= 1000:
         raise BenchError(f"--rounds {args.rounds} is not allowed: expected an integer in [1, 1000]")
     names = integrators(args.integrators) if args.integrators else [default_integrator()]
+    _pybullet()  # without it: how to get it, before anything runs
     out = Output("peer", args.json, args.out, args.plot)
     out.note(f"bench peer: scene {args.scene} at {args.resolution}x{args.resolution}, {seconds} s per engine and step, "
              f"{args.rounds} interleaved chunks; wetcloth integrators {', '.join(names)}")
