@@ -711,6 +711,7 @@ def _run_with_bar(jobs: list[Job], out: Path, workers: int, client) -> list[Resu
 
         def on_result(r: Result) -> None:
             write_variant(out, r)
+            r.usd, r.frames = b"", {}  # written: a long sweep need not hold every variant's files
             done[0] += 1
             bar.set_postfix_str(f"{done[0]}/{len(jobs)} variants")
 
