@@ -28,6 +28,11 @@ class State:
     pocket_volume_m3: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (M,) gap volume (eq. 3.10)
     pocket_pressure_pa: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (M,) inside pressure
     point_dp_pa: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (N,) P_in - P_o under each point
+    # The ledger of air flows since t = 0 (Pa m^3, K units): the sealed air changes only through these,
+    # sum(K sealed) = K(0) + trapped + entered - vented.
+    air_trapped_pa_m3: float = 0.0  # atmospheric air sealed in when an open pocket closed its rim
+    air_entered_pa_m3: float = 0.0  # net air in through leakage and the entry pressure (negative: out)
+    air_vented_pa_m3: float = 0.0  # sealed air lost when its pocket opened to the free edge
 
     @classmethod
     def initial(cls, model) -> "State":

@@ -5,6 +5,13 @@ Each step:
 1. Points are touching or lifted (with hysteresis, :func:`contact.update_touching`).
 2. Connected regions of lifted points over mesh edges are pockets; a pocket
    with a lifted point on the cloth's free edge is open to the atmosphere.
+   Lifted regions separated only by a contact band narrower than the film can
+   seal (``air.seal_width_m``, and never less than two grid points) are one
+   pocket: air passes in the plane of the wet fabric, along its weave, across
+   a narrow band of contact, and a band one or two points wide is no seal the
+   grid can resolve (each of its points has lifted neighbours on both sides).
+   This keeps the tent's rim, which peels ring by ring and touches down again
+   in wrinkles, from breaking into fresh one-cell vacuum pockets.
 3. The gap volume of a pocket is the prism sum of eq. 3.10 over the triangles
    that have a vertex in it: the triangle's area projected onto the object's
    surface times the mean gap of its corners (exact over a plane for the
@@ -15,10 +22,19 @@ Each step:
    proportion to the parts' volumes, an open pocket holds P_o V, and a pocket
    that appears inside a sealed contact patch starts with K = 0 (the 0 cm^3
    experiment). Optional leakage and a capillary entry pressure change K.
-5. P = K / max(V, V_floor) (eq. 3.8, 3.9), V_floor a thin film over the
+   Air is never lost: a sealed pocket holding air whose points all touch
+   down again keeps them lifted (it stays a small pocket at its volume floor,
+   its pressure pushing the cloth back up); only venting to the free edge,
+   leakage and entry or exit through the rim change the total. The state
+   keeps a ledger of those flows (``air_*_pa_m3``) so that
+   sum(K) = K(0) + trapped + entered - vented can be checked.
+5. Past the capillary entry pressure (``air.entry_pressure_pa``) air breaks
+   in until P_o - P = p_entry, and is pushed out past the same meniscus when
+   P - P_o exceeds it (the rim is a capillary valve both ways).
+6. P = K / max(V, V_floor) (eq. 3.8, 3.9), V_floor a thin film over the
    pocket's area, so a collapsed pocket that still holds air pushes hard but
    finitely.
-6. The force on point i is (P - P_o) dV/dx_i (eq. 3.7 written as the gradient
+7. The force on point i is (P - P_o) dV/dx_i (eq. 3.7 written as the gradient
    of the gap volume): along the object's normal at i, with S_i the point's
    share (a third) of its pocket triangles' projected areas. Not along the
    cloth's own normal, which turns with a fold and drives it further.
@@ -58,8 +74,12 @@ class AirPockets:
         self.ei, self.ej = model.edges[:, 0], model.edges[:, 1]
         self.boundary = np.asarray(model.boundary)
         self.P_o = model.atmospheric_pressure_pa
-        self._cached_touching = None
+        self._cached_lifted = None
         self._comp = None
+        self.seal_rings = int(model.seal_rings)
+        N = self.N
+        self.adjacency = sp.csr_matrix((np.ones(2 * len(self.ei)), (np.concatenate([self.ei, self.ej]),
+                                                                  np.concatenate([self.ej, self.ei]))), shape=(N, N))
         # Outputs of the last update, read by the force and the implicit solver.
         self.point_scale = np.zeros(self.N)  # (N,) sum over pocket triangles of (P - P_o) A_T / 3
         self.grad_point = np.zeros(0, np.int64)  # (G,) point of each (point, pocket) gradient pair
@@ -71,8 +91,17 @@ class AirPockets:
 
     # -- topology ---------------------------------------------------------
     def _components(self, lifted: np.ndarray) -> tuple[np.ndarray, int]:
-        """Label lifted points by connected region (-1 for touching points)."""
-        keep = lifted[self.ei] & lifted[self.ej]
+        """Label lifted points by pocket (-1 for touching points).
+
+        Regions are connected through mesh edges and through contact bands of at
+        most 2 ``seal_rings`` points: the lifted set is dilated by ``seal_rings``
+        rings of neighbours, and lifted points in one component of the dilated set
+        share a pocket.
+        """
+        grown = lifted
+        for _ in range(self.seal_rings):
+            grown = grown | (self.adjacency @ grown.astype(np.float64) > 0)
+        keep = grown[self.ei] & grown[self.ej]
         g = sp.coo_matrix((np.ones(int(keep.sum())), (self.ei[keep], self.ej[keep])), shape=(self.N, self.N))
         _, comp = connected_components(g, directed=False)
         label = np.full(self.N, -1, np.int64)
@@ -80,12 +109,12 @@ class AirPockets:
         label[lifted] = inverse
         return label, len(ids)
 
-    def _labels(self, touching: np.ndarray) -> tuple[np.ndarray, int]:
+    def _labels(self, lifted: np.ndarray) -> tuple[np.ndarray, int]:
         """Pocket labels and the triangles over pockets, recomputed only when the
-        touching/lifted classification changed (most steps it does not)."""
-        if self._cached_touching is None or not np.array_equal(self._cached_touching, touching):
-            self._cached_touching = touching.copy()
-            label, M = self._components(~touching)
+        lifted set changed (most steps it does not)."""
+        if self._cached_lifted is None or not np.array_equal(self._cached_lifted, lifted):
+            self._cached_lifted = lifted.copy()
+            label, M = self._components(lifted)
             tri_label = label[self.tris].max(axis=1)  # lifted corners of a triangle share one pocket
             inside = np.flatnonzero(tri_label >= 0)
             self.pocket_tris = self.tris[inside]
@@ -111,16 +140,32 @@ class AirPockets:
     def initialise(self, state) -> None:
         """Seal the air of the starting shape: every sealed pocket holds P_o V."""
         d, n = self.m.collider.query(state.x)
-        label, M = self._labels(state.touching)
+        label, M = self._labels(~state.touching)
         vol, area, area_t = self._measure(state.x, d, n, M)
-        self._finish(state, n, label, vol, area, self.P_o * vol, 0.0, area_t)
+        state.air_trapped_pa_m3 = state.air_entered_pa_m3 = state.air_vented_pa_m3 = 0.0
+        self._finish(state, n, label, vol, area, self.P_o * vol, np.zeros(M), 0.0, area_t)
+
+    def _lifted(self, state) -> np.ndarray:
+        """Points over a pocket: the lifted ones, plus those of a sealed pocket that
+        holds air but would close entirely (its air keeps it open at its floor)."""
+        lifted = ~state.touching
+        old_label, old_K, old_sealed = state.pocket_label, state.pocket_air_pa_m3, state.pocket_sealed
+        if len(old_K) and len(old_label) == self.N:
+            holds = old_sealed & (old_K > 0)
+            if holds.any():
+                had = old_label >= 0
+                alive = np.bincount(old_label[had & lifted], minlength=len(old_K)) > 0
+                closing = holds & ~alive
+                if closing.any():
+                    lifted = lifted | (had & closing[np.maximum(old_label, 0)])
+        return lifted
 
     def update(self, state, x: np.ndarray, d: np.ndarray, n: np.ndarray, dt_s: float) -> None:
         """Relabel pockets, carry their air over from the last step, and set pressures and forces."""
-        label, M = self._labels(state.touching)
+        label, M = self._labels(self._lifted(state))
         vol, area, area_t = self._measure(x, d, n, M)
         old_label, old_K = state.pocket_label, state.pocket_air_pa_m3
-        K = np.zeros(M)
+        K_sealed, K_open = np.zeros(M), np.zeros(M)  # air carried from old sealed / old open pockets
         both = (old_label >= 0) & (label >= 0)
         if both.any() and len(old_K):
             pairs = np.unique(old_label[both] * M + label[both])
@@ -130,10 +175,18 @@ class AirPockets:
             # (equal parts if they are all flat); merged pockets add up.
             cnt = np.bincount(o, minlength=len(old_K))
             frac = np.where(share_den[o] > 0, vol[w] / np.where(share_den[o] > 0, share_den[o], 1.0), 1.0 / cnt[o])
-            K = np.bincount(w, weights=old_K[o] * frac, minlength=M)
-        self._finish(state, n, label, vol, area, K, dt_s, area_t)
+            was_sealed = state.pocket_sealed[o]
+            K_sealed = np.bincount(w, weights=np.where(was_sealed, old_K[o] * frac, 0.0), minlength=M)
+            K_open = np.bincount(w, weights=np.where(was_sealed, 0.0, old_K[o] * frac), minlength=M)
+        self._finish(state, n, label, vol, area, K_sealed, K_open, dt_s, area_t)
 
-    def _finish(self, state, n, label, vol, area, K, dt_s, area_t):
+    def _finish(self, state, n, label, vol, area, K_sealed, K_open, dt_s, area_t):
+        """Open or sealed, the ledger of air flows, leak and entry, then pressure and force data.
+
+        ``K_sealed`` and ``K_open`` are the air each new pocket inherits from old sealed
+        and old open pockets: open air that ends up sealed was trapped, sealed air that
+        ends up open vented.
+        """
         m = self.m
         open_ = np.zeros(len(vol), bool)
         edge_lifted = self.boundary & (label >= 0)
@@ -141,17 +194,21 @@ class AirPockets:
         sealed = ~open_
         v_eff = np.maximum(vol, m.floor_film_m * area)
         v_eff = np.maximum(v_eff, 1e-18)
-        K = np.where(sealed, K, self.P_o * vol)
+        state.air_trapped_pa_m3 += float(K_open[sealed].sum())
+        state.air_vented_pa_m3 += float(K_sealed[open_].sum())
+        K = np.where(sealed, K_sealed + K_open, self.P_o * vol)
+        K_carried = K
         if dt_s > 0 and m.leak_conductance_m3_s_pa > 0:
             # dK/dt = P_o C (P_o - K / V), taken implicitly: unconditionally stable and monotone.
             g = dt_s * self.P_o * m.leak_conductance_m3_s_pa
             K = np.where(sealed, (K + g * self.P_o) / (1.0 + g / v_eff), K)
-        capped = np.zeros(len(vol), bool)
         if np.isfinite(m.entry_pressure_pa):
-            # Past the capillary entry pressure air breaks in until P_o - P = p_entry.
-            K_entry = (self.P_o - m.entry_pressure_pa) * v_eff
-            capped = sealed & (K <= K_entry)
-            K = np.where(capped, K_entry, K)
+            # Past the capillary entry pressure air breaks in until P_o - P = p_entry, and
+            # is pushed out past the same meniscus when P - P_o exceeds it.
+            K_in = (self.P_o - m.entry_pressure_pa) * v_eff
+            K_out = (self.P_o + m.entry_pressure_pa) * v_eff
+            K = np.where(sealed, np.clip(K, np.maximum(K_in, 0.0), K_out), K)
+        state.air_entered_pa_m3 += float((K - K_carried)[sealed].sum())
         P = np.where(sealed, K / v_eff, self.P_o)
         state.pocket_label = label
         state.pocket_air_pa_m3 = K
@@ -170,9 +227,11 @@ class AirPockets:
         # for the implicit solver's rank-one terms and the explicit step's stiffness bound.
         share = np.bincount(self.grad_pair, weights=np.repeat(area_t / 3.0, 3), minlength=len(self.grad_point))
         self.grad = share[:, None] * n[self.grad_point]
-        # dP/dV = -K / V^2 while the volume is above its floor; zero on the floor.
-        # Zero on the floor, and where the entry pressure holds P fixed while V grows.
-        self.stiffness = np.where(sealed & ~capped & (vol > m.floor_film_m * area), K / v_eff**2, 0.0)
+        # dP/dV = -K / V^2 while the volume is above its floor; zero on the floor. Kept while
+        # the entry pressure holds P: the valve lets air through one way only, so a capped
+        # pocket is as stiff as a sealed one against the other way (without it, a light
+        # cloth over a capped pocket is thrown from one cap to the other step by step).
+        self.stiffness = np.where(sealed & (vol > m.floor_film_m * area), K / v_eff**2, 0.0)
 
     def add_forces(self, n: np.ndarray, f: np.ndarray) -> None:
         """F_i = (P - P_o) S_i n_i (thesis eq. 3.7 as the gradient of the gap volume)."""
