@@ -15,18 +15,29 @@ import scipy.sparse as sp
 
 from . import cloth
 from .colliders import Collider, make_collider
+from .forces.adhesion import cohesive_range_m, work_of_adhesion_j_m2
 from .scene import SceneError
 from .state import State
 
 
 @dataclass(frozen=True, eq=False)
 class Pinch:
-    """One pull point: the grabbed points move together along ``direction``."""
+    """One pull point, a fingertip of radius ``pull.radius_m``: what it holds moves along ``direction``.
+
+    Points whose whole cell lies under the fingertip are held rigidly (kinematic);
+    points whose cell it covers in part are held by a stiff zero-length spring to
+    where the fingertip carries them, of stiffness ``pull.grip_stiffness_n_m``
+    times their covered area's share. So the pinch holds pi r^2 of cloth (the
+    square's area for ``shape = "square"``) whatever the grid, and the pull force
+    and the tent converge with resolution instead of following the spacing.
+    """
 
     uv: tuple[float, float]
-    indices: np.ndarray  # (k,) grabbed point indices
+    indices: np.ndarray  # (k,) every point the pinch holds, rigidly or by its grip
     direction: np.ndarray  # (3,) unit lift direction (the object's normal)
     start_height_m: float  # height of the pinch centre above the surface at t = 0
+    grip_indices: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (g,) partly covered points
+    grip_k_n_m: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (g,) their springs' stiffness
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,8 +77,8 @@ class Model:
     pull_delay_s: float
     # wet physics
     wetness: float
-    adhesion_pa: float  # film suction at zero gap (thesis eq. 3.6, as a Laplace pressure)
-    capillary_range_m: float
+    adhesion_pa: float  # peak traction t_0 = 2 W / delta of the cohesive law (thesis eq. 3.6)
+    capillary_range_m: float  # the cohesive range delta (the film's range, regularised against the spacing)
     seals: bool
     atmospheric_pressure_pa: float
     initial_air_m3: float
@@ -80,7 +91,16 @@ class Model:
     cg_tolerance: float
     cg_max_iterations: int
     max_substeps: int
+    substeps: int
+    iterations: int
     effects: tuple[str, ...] = field(default=())
+    adhesion_work_j_m2: float = 0.0  # W = w gamma (1 + cos theta), the work of adhesion
+    film_clamp_pa: float = 0.0  # film suction at contact beyond t_0: friction's normal force only
+    seal_rings: int = 1  # contact bands of at most 2 seal_rings points do not seal (air.seal_width_m)
+    # The pinches' grip on the points their fingertip covers in part (all pinches together).
+    grip_points: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (G,)
+    grip_owner: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (G,) pinch of each
+    grip_k_n_m: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (G,) spring stiffness
 
     @property
     def n_points(self) -> int:
@@ -96,7 +116,10 @@ class Model:
 # Implicit Euler is stable at far larger steps, but at 1/240 s a rising tent peels
 # several rings of contact per step (more solver passes) and sealed pockets fragment
 # at the rim; 1 ms agrees with the symplectic reference (see README).
-DEFAULT_DT_S = {"symplectic": 1.0 / 600.0, "implicit": 1.0 / 1000.0}
+DEFAULT_DT_S = {"symplectic": 1.0 / 600.0, "implicit": 1.0 / 1000.0, "projective": 1.0 / 60.0}
+# Projective dynamics: substeps per step and local/global passes per substep when the scene gives 0.
+DEFAULT_SUBSTEPS = {"projective": 10}
+DEFAULT_ITERATIONS = {"projective": 1}
 
 
 def _place(collider: Collider, size_m: float, uv: np.ndarray, gap_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -123,6 +146,26 @@ def _dome(area_m2: float, x: np.ndarray, tris: np.ndarray, uv: np.ndarray, colli
             break
         h_lo, h_hi, v_lo = h_hi, h_hi + (volume_m3 - v_hi) * (h_hi - h_lo) / (v_hi - v_lo), v_hi
     return x + h_hi * shape[:, None] * up
+
+
+def _coverage_m2(points_m: np.ndarray, h: float, size: float, centre_m: np.ndarray, radius_m: float, shape: str,
+                 samples: int = 12) -> np.ndarray:
+    """(N,) area of each point's cell (the square of side h around it, clipped to the cloth)
+    that lies under a fingertip of ``radius_m`` (a disk, or a square of half-side ``radius_m``).
+
+    Measured on ``samples`` x ``samples`` points per cell, only for cells near the fingertip."""
+    out = np.zeros(len(points_m))
+    reach = np.abs(points_m - centre_m).max(axis=1) <= radius_m + h
+    if not reach.any():
+        return out
+    s = (np.arange(samples) + 0.5) / samples - 0.5
+    su, sv = np.meshgrid(s * h, s * h, indexing="xy")
+    q = points_m[reach][:, None, :] + np.stack([su.ravel(), sv.ravel()], axis=1)[None]  # (k, S^2, 2)
+    on_cloth = ((q >= 0.0) & (q <= size)).all(axis=2)
+    off = q - centre_m
+    under = (np.abs(off).max(axis=2) <= radius_m) if shape == "square" else ((off * off).sum(axis=2) <= radius_m**2)
+    out[reach] = (on_cloth & under).sum(axis=1) * (h * h / samples**2)
+    return out
 
 
 def build_model(scene: dict) -> Model:
@@ -164,20 +207,28 @@ def build_model(scene: dict) -> Model:
     up = collider.up
     # Heights are measured along `up` from the surface under the cloth's start centre.
     ref_point = origin + (cl["start_gap_m"] * up if obj["kind"] == "none" else 0.0)
+    held = np.zeros(n * n, bool)
     for u, v in pull["points"]:
-        offset = uv * size - np.array([u, v]) * size
-        dist = np.abs(offset).max(axis=1) if pull["shape"] == "square" else np.linalg.norm(offset, axis=1)
-        idx = np.flatnonzero(dist <= pull["radius_m"] + 1e-12)
-        if len(idx) == 0:
-            # Nothing within the radius: the nearest points, all of them when several tie
+        centre_uv = np.array([u, v]) * size
+        covered = _coverage_m2(uv * size, h, size, centre_uv, pull["radius_m"], pull["shape"])
+        cell = _coverage_m2(uv * size, h, size, centre_uv, np.inf, "square")
+        rigid = np.flatnonzero(covered >= cell * (1 - 1e-9))
+        grip = np.flatnonzero((covered > 0) & (covered < cell * (1 - 1e-9)))
+        if len(rigid) + len(grip) == 0:
+            # A pinch of radius 0: the nearest points, all of them when several tie
             # (a centre pinch between grid points grabs the four around it).
-            idx = np.flatnonzero(dist <= dist.min() * (1 + 1e-9) + 1e-12)
-        if pinned[idx].any():
+            dist = np.linalg.norm(uv * size - centre_uv, axis=1)
+            rigid = np.flatnonzero(dist <= dist.min() * (1 + 1e-9) + 1e-12)
+        idx = np.union1d(rigid, grip)
+        if held[idx].any():
             raise SceneError(f"pull.points: the pinch at [{u}, {v}] overlaps another pinch; move it or reduce pull.radius_m")
-        pinned[idx] = True
-        centre = x[idx].mean(axis=0)
+        held[idx] = True
+        pinned[rigid] = True
+        grip_k = pull["grip_stiffness_n_m"] * covered[grip] / max(float(covered.sum()), 1e-300)
+        centre = _place(collider, size, np.array([[u, v]]), cl["start_gap_m"])[0][0]
+        centre = centre + (x[idx].mean(axis=0) - centre) @ up * up  # on the cloth (the dome lifts it)
         start_h = float((centre - ref_point) @ up) if obj["kind"] == "none" else float(collider.query(centre[None])[0][0])
-        pinches.append(Pinch((u, v), idx, up.copy(), start_h))
+        pinches.append(Pinch((u, v), idx, up.copy(), start_h, grip, grip_k))
     boundary = cloth.boundary_mask(n)
     if pull["hold_edge"]:
         if (pinned & boundary).any():
@@ -186,10 +237,20 @@ def build_model(scene: dict) -> Model:
 
     mu_s = cl["friction_static"] + w * (wet["friction_static"] - cl["friction_static"])
     mu_k = cl["friction_kinetic"] + w * (wet["friction_kinetic"] - cl["friction_kinetic"])
-    adhesion_pa = w * 2.0 * wet["surface_tension_n_m"] * np.cos(np.radians(wet["contact_angle_deg"])) / wet["capillary_range_m"]
+    # The film's work of adhesion (Young-Dupre), spread over a cohesive range regularised
+    # against the spacing (see forces/adhesion.py); friction sees the film's full suction.
+    work = work_of_adhesion_j_m2(w, wet["surface_tension_n_m"], wet["contact_angle_deg"])
+    delta = cohesive_range_m(wet["capillary_range_m"], wet["adhesion_range_cells"], h)
+    adhesion_pa = 2.0 * work / delta
+    clamp_pa = max(2.0 * work / wet["capillary_range_m"] - adhesion_pa, 0.0)
+    # Contact bands up to air.seal_width_m wide, and never under two points, do not seal.
+    seal_rings = max(1, int(np.ceil(air["seal_width_m"] / (2.0 * h) - 1e-9)))
 
     has_object = obj["kind"] != "none"
     effects = ["gravity", "springs"]
+    grip_points = np.concatenate([p.grip_indices for p in pinches]).astype(np.int64) if pinches else np.zeros(0, np.int64)
+    if len(grip_points):
+        effects.append("grip")
     if bending_nm > 0 and n >= 3:
         effects.append("bending")
     if cl["damping_s"] > 0:
@@ -241,7 +302,7 @@ def build_model(scene: dict) -> Model:
         pull_delay_s=pull["delay_s"],
         wetness=w,
         adhesion_pa=float(adhesion_pa),
-        capillary_range_m=wet["capillary_range_m"],
+        capillary_range_m=delta,
         seals=seals,
         atmospheric_pressure_pa=air["atmospheric_pressure_pa"],
         initial_air_m3=air["initial_volume_cm3"] * 1e-6,
@@ -253,5 +314,14 @@ def build_model(scene: dict) -> Model:
         cg_tolerance=sol["cg_tolerance"],
         cg_max_iterations=sol["cg_max_iterations"],
         max_substeps=sol["max_substeps"],
+        substeps=sol["substeps"] or DEFAULT_SUBSTEPS.get(integrator, 1),
+        iterations=sol["iterations"] or DEFAULT_ITERATIONS.get(integrator, 1),
         effects=tuple(effects),
+        adhesion_work_j_m2=float(work),
+        film_clamp_pa=float(clamp_pa),
+        seal_rings=seal_rings,
+        grip_points=frozen(grip_points),
+        grip_owner=frozen(np.concatenate([np.full(len(p.grip_indices), k) for k, p in enumerate(pinches)]).astype(np.int64)
+                          if pinches else np.zeros(0, np.int64)),
+        grip_k_n_m=frozen(np.concatenate([p.grip_k_n_m for p in pinches]) if pinches else np.zeros(0)),
     )

@@ -73,7 +73,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "friction_kinetic": _f(0.6, 0.0, 10.0, "kinetic friction coefficient at wetness 1"),
         "surface_tension_n_m": _f(0.072, 0.0, 1.0, "surface tension of the water film"),
         "contact_angle_deg": _f(0.0, 0.0, 90.0, "contact angle of the water on the object"),
-        "capillary_range_m": _f(5e-4, 0.0, 0.01, "film thickness over which adhesion fades to zero", lo_open=True),
+        "capillary_range_m": _f(5e-4, 0.0, 0.01, "the film's own range: its Laplace suction at contact is 2 W / range "
+                                "(W = w gamma (1 + cos theta), the work of adhesion)", lo_open=True),
+        "adhesion_range_cells": _f(2.0, 0.0, 100.0, "the cohesive range of the adhesion is at least this many grid spacings, "
+                                   "so a peel front spans cells and costs W per area at any resolution (0: the film's range)"),
         "sealing_threshold": _f(0.3, 0.0, 1.0, "wetness from which the cloth seals air against the object"),
     },
     "object": {
@@ -91,6 +94,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "entry_pressure_pa": _f(INF, 0.0, INF, "suction at which air breaks in through the wet rim (inf: sealed)", lo_open=True),
         "atmospheric_pressure_pa": _f(101325.0, 0.0, 1e7, "outside pressure P_o", lo_open=True),
         "floor_film_m": _f(2e-5, 0.0, 1e-2, "volume floor: a film this thick over a pocket's area (Boyle's law stays finite)", lo_open=True),
+        "seal_width_m": _f(0.01, 0.0, 1.0, "a contact band narrower than this (and never less than two grid points) "
+                           "does not seal: the lifted regions either side are one pocket"),
     },
     "contact": {
         "touch_gap_m": _f(2e-5, 0.0, 0.01, "a lifted point touches again when its gap falls below this", lo_open=True),
@@ -98,7 +103,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "pull": {
         "points": Key("points", [[0.5, 0.5]], "pinch positions in cloth coordinates [u, v] in [0, 1]^2"),
-        "radius_m": _f(0.006, 0.0, 1.0, "a pinch grabs the points within this distance (at least the nearest)"),
+        "radius_m": _f(0.01, 0.0, 1.0, "radius of the fingertip: the pinch holds this much cloth (pi r^2) at any "
+                       "resolution, points wholly under it rigidly, points partly under it by its grip (0: the nearest points)"),
+        "grip_stiffness_n_m": _f(1e5, 0.0, 1e9, "stiffness with which the fingertip holds the points it covers in part "
+                                 "(shared by their covered areas)", lo_open=True),
         "shape": Key("str", "disk", "what radius_m measures: a disk, or a square of half-side radius_m", choices=("disk", "square")),
         "height_m": _f(0.05, 0.0, 10.0, "target height of the pinched points above the object's surface"),
         "speed_m_s": _f(0.05, 0.0, 100.0, "speed at which the pinch approaches its target height", lo_open=True),
@@ -106,8 +114,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "hold_edge": Key("bool", False, "hold the cloth's free edge where it starts (the rim of the sealed-piston experiment)"),
     },
     "solver": {
-        "integrator": Key("str", "implicit", "time integrator", choices=("symplectic", "implicit")),
-        "dt_s": _f(0.0, 0.0, 0.1, "step size; 0 picks the integrator's default (symplectic 1/600 s with stable substeps, implicit 1/1000 s)"),
+        "integrator": Key("str", "implicit", "time integrator", choices=("symplectic", "implicit", "projective")),
+        "dt_s": _f(0.0, 0.0, 0.1, "step size; 0 picks the integrator's default (symplectic 1/600 s with stable substeps, "
+                   "implicit 1/1000 s, projective 1/60 s: one frame)"),
+        "substeps": Key("int", 0, "projective: backward Euler substeps per step (0 picks its default, 10); the cost "
+                        "grows in proportion, the error falls about in proportion", 0, 10000),
+        "iterations": Key("int", 0, "projective: local/global passes per substep (0 picks its default, 1); each costs "
+                          "one prefactored solve and brings the substep closer to exact backward Euler", 0, 1000),
         "gravity_m_s2": _f(9.8, 0.0, 100.0, "gravitational acceleration G (thesis eq. 3.3)"),
         "cg_tolerance": _f(1e-4, 0.0, 0.1, "implicit: relative residual at which conjugate gradients stops", lo_open=True),
         "cg_max_iterations": Key("int", 1000, "implicit: iteration cap of conjugate gradients", 1, 100000),

@@ -7,6 +7,7 @@
 | damping    | springs.py    | along springs   |
 | bending    | bending.py    | bending springs |
 | drag       | drag.py       | air drag        |
+| grip       | grip.py       | the pinch       |
 | contact    | contact.py    | eq. 3.4         |
 | friction   | contact.py    | eq. 3.5         |
 | adhesion   | adhesion.py   | eq. 3.6         |
@@ -24,6 +25,7 @@ from .adhesion import add_adhesion
 from .bending import add_bending
 from .drag import add_drag
 from .gravity import add_gravity
+from .grip import Grip
 from .pressure import AirPockets
 from .springs import Springs
 
@@ -38,6 +40,11 @@ class Forces:
         self.free = ~np.asarray(model.pinned)
         self.f = np.zeros((model.n_points, 3))
         self.damping = model.has("damping")
+        self.grip = Grip(model) if model.has("grip") else None
+        # The film's suction at contact beyond the cohesive traction: friction's normal force
+        # only (forces/adhesion.py). Solvers add it at their contact points.
+        self.film_clamp_n = (model.film_clamp_pa * np.asarray(model.area_m2) if model.has("adhesion")
+                             else np.zeros(model.n_points))
 
     def evaluate(self, state, x: np.ndarray, v: np.ndarray, d: np.ndarray, n: np.ndarray, dt_s: float) -> np.ndarray:
         """Total force on every point at (x, v); ``state.touching`` must already be current.
@@ -53,8 +60,10 @@ class Forces:
             add_bending(m.bending, x, f)
         if m.has("drag"):
             add_drag(m.drag_n_s_m, v, f)
+        if self.grip is not None:
+            self.grip.add_forces(x, state.pinch_height_m, f)
         if m.has("adhesion"):
-            add_adhesion(m.adhesion_pa, m.capillary_range_m, m.area_m2, d, n, self.free, f)
+            add_adhesion(m.adhesion_pa, m.capillary_range_m, m.area_m2, d, n, f)
         if self.air is not None:
             self.air.update(state, x, d, n, dt_s)
             self.air.add_forces(n, f)

@@ -18,11 +18,13 @@ import numpy as np
 
 
 def resolve_contact(v: np.ndarray, d: np.ndarray, n: np.ndarray, free: np.ndarray, dt_s: float,
-                    mu_static: float, mu_kinetic: float) -> None:
+                    mu_static: float, mu_kinetic: float, clamp_dvn: np.ndarray | None = None) -> None:
     """Apply the contact constraint and friction to ``v`` in place.
 
     The normal velocity change dvn >= 0 of a point is its normal force as
-    |F_N| = m dvn / dt.
+    |F_N| = m dvn / dt. ``clamp_dvn`` (the film's suction at contact beyond the
+    adhesion traction, as a velocity change: ``Forces.film_clamp_n`` dt / m) adds
+    to the normal force that friction sees, not to the motion.
     """
     vn = (v * n).sum(axis=1)
     v_land = -np.maximum(d, 0.0) / dt_s
@@ -30,7 +32,7 @@ def resolve_contact(v: np.ndarray, d: np.ndarray, n: np.ndarray, free: np.ndarra
     dvn = np.where(hit, v_land - vn, 0.0)
     if hit.any():
         v[hit] += dvn[hit, None] * n[hit]
-        apply_friction(v, n, hit, dvn, mu_static, mu_kinetic)
+        apply_friction(v, n, hit, dvn if clamp_dvn is None else dvn + clamp_dvn, mu_static, mu_kinetic)
 
 
 def apply_friction(v: np.ndarray, n: np.ndarray, contact: np.ndarray, dvn: np.ndarray, mu_static: float,

@@ -42,6 +42,7 @@ class Solver:
         dt = self.model.dt_s if dt_s is None else dt_s
         if state_out is not state_in:
             state_out.assign(state_in)
+        state_out.pinch_force_n = np.zeros((len(self.model.pinches), 3))  # the step stores its own
         self._step(state_out, control, dt)
         state_out.t_s += dt
         state_out.steps += 1
@@ -57,6 +58,9 @@ class Solver:
             d, n = self.contact_geometry(state)
             if self.forces.air is not None:
                 self.forces.air.update(state, state.x, d, n, 0.0)
+        if self.forces.grip is not None:
+            # The grip's pull at the final positions adds to the rigidly held points' reaction.
+            state.pinch_force_n = state.pinch_force_n + self.forces.grip.per_pinch_n(state.x, state.pinch_height_m)
 
     def _step(self, state, control, dt_s: float) -> None:
         raise NotImplementedError
@@ -115,6 +119,8 @@ class Solver:
             omega2 = omega2 + np.asarray(abs(m.bending).sum(axis=1)).ravel() / mass
         if m.has("adhesion"):
             omega2 = omega2 + m.adhesion_pa * np.asarray(m.area_m2) / (m.capillary_range_m * mass)
+        if m.has("grip"):
+            omega2[np.asarray(m.grip_points)] += np.asarray(m.grip_k_n_m) / mass[np.asarray(m.grip_points)]
         free = self.free
         w2 = float(omega2[free].max()) if free.any() else 0.0
         beta = m.scene["cloth"]["damping_s"]

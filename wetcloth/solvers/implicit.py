@@ -82,6 +82,9 @@ class ImplicitEuler(Solver):
             base[self.s_dof_diag] += np.repeat(np.asarray(m.mass_kg) + dt_s * np.asarray(m.drag_n_s_m), 3)
             if m.has("bending"):
                 base[self.s_bend] += dt_s * dt_s * self.bend_vals
+            if m.has("grip"):  # the fingertip's zero-length springs: dt^2 k on the diagonal
+                dof = (3 * np.asarray(m.grip_points)[:, None] + np.arange(3)).ravel()
+                np.add.at(base, self.s_dof_diag[dof], dt_s * dt_s * np.repeat(np.asarray(m.grip_k_n_m), 3))
             self._base_data, self._base_dt = base, dt_s
         return self._base_data
 
@@ -126,7 +129,8 @@ class ImplicitEuler(Solver):
             v_land = np.zeros(m.n_points)
         # Normal force of eq. 3.4: the part of the forces at the start of the step that
         # presses a point into the object (gravity + pressure + adhesion - lifting springs).
-        fn = np.maximum(-(f * n).sum(axis=1), 0.0) if self.contact else None
+        # The film's suction at contact beyond its traction adds to friction's normal force.
+        fn = np.maximum(-(f * n).sum(axis=1), 0.0) + self.forces.film_clamp_n if self.contact else None
         self.last_iterations = 0
         self.last_passes = 0
         for attempt in range(MAX_PASSES):

@@ -58,7 +58,8 @@ class SymplecticEuler(Solver):
         v[pin] = (targets - x[pin]) / h
         reaction = np.asarray(m.mass_kg)[pin, None] * (v[pin] - v_pin_old) / h - f[pin]
         if self.contact:
-            resolve_contact(v, d, n, self.free, h, m.friction_static, m.friction_kinetic)
+            resolve_contact(v, d, n, self.free, h, m.friction_static, m.friction_kinetic,
+                            self.forces.film_clamp_n * (h / np.asarray(m.mass_kg)))
         x += h * v
         x[pin] = targets
         self.finish_positions(state)
