@@ -106,9 +106,15 @@ def test_serial_local_processes_and_dask_agree(tmp_path, capsys):
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         assert cli(capsys, *args, "--out", tmp_path / "dask", "--scheduler", cluster.scheduler_address)[0] == 0
     texts["dask"] = (tmp_path / "dask" / "summary.csv").read_text()
-    assert len(read_csv(tmp_path / "serial" / "summary.csv")) == 4
+    summary = read_csv(tmp_path / "serial" / "summary.csv")
+    assert len(summary) == 4
     assert texts["local"] == texts["serial"]
     assert texts["dask"] == texts["serial"]
+    for row in summary:  # every frame agrees too, not only the last (wall_s aside: it is a stopwatch)
+        series = {how: [{k: v for k, v in r.items() if k != "wall_s"}
+                        for r in read_csv(tmp_path / how / row["variant"] / "timeseries.csv")]
+                  for how in ("serial", "local", "dask")}
+        assert series["local"] == series["serial"] and series["dask"] == series["serial"]
 
 
 def _complete(path: Path) -> None:
