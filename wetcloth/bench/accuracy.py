@@ -49,7 +49,7 @@ from .common import (BenchError, Output, integrators, is_default, positive_float
 
 REFERENCE = "implicit"
 FULL = dict(scenes=["one_pinch", "thesis_one_pinch_400cm3"], resolutions=[20, 30, 50], seconds=0.5, sample_s=0.05,
-            ref_dt_s=2.5e-4, ref_cg_tolerance=1e-6, steps=[1 / 1000, 1 / 500, 1 / 240, 1 / 120, 1 / 60, 1 / 30],
+            ref_dt_s=2.5e-4, ref_cg_tolerance=1e-6, steps=[1 / 1000, 1 / 240, 1 / 60, 1 / 30],
             grid_resolution=100, max_run_s=120.0)
 QUICK = dict(scenes=["one_pinch"], resolutions=[10], seconds=0.1, sample_s=0.05, ref_dt_s=5e-4, ref_cg_tolerance=1e-6,
              steps=[1 / 240, 1 / 60], grid_resolution=14, max_run_s=20.0)
