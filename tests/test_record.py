@@ -220,3 +220,24 @@ def test_record_simulation_continues_a_live_simulation(tmp_path):
     with pytest.raises(RecordError, match="duration_s"):
         record_simulation(sim, -1.0, tmp_path / "other")
     assert not os.path.exists(tmp_path / "other")
+
+
+def test_lambert_shading_and_pressure_colour():
+    """A face's colour is the colour map of its corners' mean P_in - P_o times AMBIENT + (1 - AMBIENT) |n . l|."""
+    import matplotlib
+
+    from wetcloth.render import AMBIENT, CMAP, LIGHT_DIR, pressure_norm, shaded_colours
+
+    # Two triangles: one facing the light, one whose normal is perpendicular to it.
+    side = np.cross(LIGHT_DIR, [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    up = np.cross(side, LIGHT_DIR)  # side and up span the plane normal to the light: face 0 faces it
+    v = np.array([[0, 0, 0], side, up, [0, 0, 0], LIGHT_DIR, side], float)
+    tris = np.array([[0, 1, 2], [3, 4, 5]])
+    dp = np.array([-30e3, -30e3, -30e3, 10e3, 10e3, 10e3])  # Pa
+    norm = pressure_norm(50e3)
+    rgba = shaded_colours(v, tris, dp, norm, matplotlib.colormaps[CMAP])
+    base = matplotlib.colormaps[CMAP](norm(np.array([-30.0, 10.0])))  # kPa
+    np.testing.assert_allclose(rgba[0, :3], base[0, :3] * 1.0, atol=1e-12)  # n = l: full light
+    np.testing.assert_allclose(rgba[1, :3], base[1, :3] * AMBIENT, atol=1e-12)  # n . l = 0: ambient only
+    assert norm.vmin == -50.0 and norm.vmax == 50.0

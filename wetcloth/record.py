@@ -749,7 +749,8 @@ def add_parser(sub) -> None:
     r.add_argument("--workers", type=int, default=None,
                    help="local worker processes (default: the number of cores; 1 runs in this process)")
     r.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run the variants on an existing Dask cluster, e.g. tcp://10.0.0.5:8786 (needs .[cluster])")
+                   help="run the variants on an existing Dask cluster, e.g. tcp://10.0.0.5:8786 (needs .[cluster]; "
+                        "--workers is then ignored)")
     r.add_argument("--camera", metavar="ELEV,AZIM[,DIST]",
                    help="fixed camera: elevation and azimuth in degrees, distance relative to the default 1 "
                         "(default 28,-60,1)")
