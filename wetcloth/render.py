@@ -207,29 +207,33 @@ def _num(v) -> float:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
 
 
-def _benchmark(resolutions=(30, 50), repeats: int = 3) -> None:
-    """``python -m wetcloth.render``: seconds per rendered frame (800 x 600 PNG) at each cloth resolution.
+def _benchmark(resolutions=(30, 50), repeats: int = 5) -> None:
+    """``python -m wetcloth.render [N ...]``: seconds per rendered 800 x 600 PNG frame at each cloth resolution.
 
-    The cloth is a one-pinch tent after 0.3 s of simulation, so the frame has real relief and colours.
+    The cloth is a one-pinch tent after 0.2 s of simulation (real relief and colours). The
+    resolutions take turns, repeat after repeat, so a busy machine disturbs them alike.
     """
     import time
 
     from .simulation import Simulation
 
-    print("| resolution | triangles | s per frame (best of %d) | s per frame (mean) |" % repeats)
-    print("|---|---|---|---|")
+    cloths = {}
     for n in resolutions:
         sim = Simulation.from_scene("thesis_one_pinch_400cm3", {"cloth.resolution": n})
-        sim.advance(0.3, record=False)
-        x, tris = sim.mesh()
-        dp = sim.pressure_difference_pa()
-        render_frame(x, tris, dp)  # warm-up: fonts, colour maps
-        times = []
-        for _ in range(repeats):
+        sim.advance(0.2, record=False)
+        cloths[n] = (*sim.mesh(), sim.pressure_difference_pa())
+        render_frame(*cloths[n])  # warm-up: fonts, colour maps
+    times = {n: [] for n in resolutions}
+    for _ in range(repeats):
+        for n in resolutions:
             t0 = time.perf_counter()
-            render_frame(x, tris, dp, title="benchmark")
-            times.append(time.perf_counter() - t0)
-        print(f"| {n} | {len(tris)} | {min(times):.3f} | {sum(times) / len(times):.3f} |")
+            render_frame(*cloths[n], title="benchmark")
+            times[n].append(time.perf_counter() - t0)
+    print(f"| resolution | triangles | s per frame, best of {repeats} | median |")
+    print("|---|---|---|---|")
+    for n in resolutions:
+        t = sorted(times[n])
+        print(f"| {n} | {len(cloths[n][1])} | {t[0]:.3f} | {t[len(t) // 2]:.3f} |")
 
 
 if __name__ == "__main__":
