@@ -88,7 +88,7 @@ def object_mesh(model) -> tuple[np.ndarray, np.ndarray] | None:
     c = model.collider
     if c.kind == "plane":
         o, eu, ev = c.frame(model.size_m)
-        half = 0.6
+        half = 0.4  # an 80 cm table around the 30 cm cloth
         corners = np.array([o + a * half * eu + b * half * ev for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
         return corners - 1e-3 * c.up, np.array([[0, 1, 2], [0, 2, 3]])  # 1 mm below: no z-fighting
     if c.kind == "sphere":

@@ -102,10 +102,21 @@ class App:
     def _setup_scene(self) -> None:
         s = self.server
         s.scene.set_up_direction("+z")
+        # No shadow maps: in software WebGL (headless Chromium, machines without a GPU) they cost
+        # most of each frame (measured: a table receiving shadows held the browser at 1 frame/s).
+        s.scene.configure_default_lights(enabled=True, cast_shadow=False)
+        s.scene.configure_environment_map(hdri=None)  # image-based lighting: also most of a software frame
         s.initial_camera.position = (0.24, -0.32, 0.24)
         s.initial_camera.look_at = (0.0, 0.0, 0.02)
         frame = self.runner.latest()
-        self.cloth = s.scene.add_glb("/cloth", self._cloth_glb(frame))
+        # Each new GLB is a new material; when the browser disposes of the last one using a
+        # shader program it frees the program, and the next frame compiles it again (hundreds of
+        # ms in software WebGL: measured 1 frame/s at 25 GLB updates/s). A degenerate triangle
+        # with the same material, never replaced, keeps the program alive (12 frames/s).
+        self._shader_keeper = s.scene.add_glb(
+            "/cloth_shader_keeper", mesh_glb(np.tile(frame.vertices[:1], (3, 1)), np.array([[0, 1, 2]]),
+                                             np.full((3, 3), 0.5)), cast_shadow=False, receive_shadow=False)
+        self.cloth = s.scene.add_glb("/cloth", self._cloth_glb(frame), cast_shadow=False, receive_shadow=False)
 
         @self.cloth.on_click
         def _(event) -> None:
@@ -141,14 +152,16 @@ class App:
         if f.object_mesh is not None:
             v, t = f.object_mesh
             self.object_node = s.scene.add_mesh_simple("/object", np.asarray(v, np.float32), np.asarray(t, np.uint32),
-                                                       color=OBJECT_RGB, side="double", flat_shading=False)
+                                                       color=OBJECT_RGB, side="double", flat_shading=False,
+                                                       cast_shadow=False, receive_shadow=False)
         for node in self._pinch_nodes:
             node.remove()
         self._pinch_nodes = []
         self._drag.clear()
         self._scale = {}
         for i, p in enumerate(f.pinch_positions):
-            marker = s.scene.add_icosphere(f"/pinch_{i}", radius=0.006, color=PINCH_RGB, position=tuple(p))
+            marker = s.scene.add_icosphere(f"/pinch_{i}", radius=0.006, color=PINCH_RGB, position=tuple(p),
+                                           cast_shadow=False, receive_shadow=False)
             handle = s.scene.add_transform_controls(f"/pinch_handle_{i}", scale=0.07, disable_rotations=True,
                                                     position=tuple(p), depth_test=False)
             self._wire_handle(i, handle)
