@@ -329,8 +329,8 @@ class App:
         glb = self._cloth_glb(f)
         with self.server.atomic():
             if f.model_serial != self._model_serial:
-                self._model_serial = f.model_serial
                 self._redraw_model(f)
+                self._model_serial = f.model_serial
             self.cloth.glb_data = glb
             for i, p in enumerate(f.pinch_positions):
                 if 2 * i + 1 < len(self._pinch_nodes):

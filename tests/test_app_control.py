@@ -325,3 +325,41 @@ def test_a_click_ray_finds_the_cloth_coordinates_it_hits():
     assert ray_hit_uv(verts, faces, uv, origin, origin - target) is None  # pointing away
     assert ray_hit_uv(verts, faces, uv, (1.0, 1.0, 0.5), (0.0, 0.0, -1.0)) is None  # beside the cloth
     assert ray_hit_uv(verts, faces, uv, origin, (np.nan, 0, 1)) is None
+
+
+def test_every_choice_of_every_dropdown_applies_and_is_drawn(capsys):
+    """Objects, pinch modes, integrators, scenes and colourings: each rebuilds (or recolours) cleanly."""
+    from wetcloth import load_scene
+    from wetcloth_app.server import App
+
+    app = App("one_pinch", {"cloth.resolution": 6}, port=0, record_button=False)
+    ch, r = app.channel, app.runner
+    try:
+        def applied(pred):
+            return wait_for(lambda: pred() and app._model_serial == r.latest().model_serial == r._model_serial, 30.0)
+
+        for kind in ch.settings["object"].choices:
+            ch.set("object", kind)
+            assert applied(lambda: r.sim.model.collider.kind == kind), kind
+            assert (app.object_node is None) == (kind == "none")
+        for mode, count in zip(ch.settings["pinch_mode"].choices, (0, 1, 2)):
+            ch.set("pinch_mode", mode)
+            assert applied(lambda: len(r.sim.model.pinches) == count), mode
+            assert len(app._pinch_nodes) == 2 * count  # a marker and a drag handle each
+        for name in ch.settings["integrator"].choices:
+            ch.set("integrator", name)
+            assert applied(lambda: r.sim.model.integrator == name), name
+        for mode in ch.settings["colouring"].choices:
+            ch.set("colouring", mode)
+            assert wait_for(lambda: app._colouring_seen == mode)
+        for scene in ch.settings["scene"].choices:
+            ch.set("scene", scene)
+            want = load_scene(scene)
+            assert applied(lambda: r.applied["scene"] == scene
+                           and r.sim.model.collider.kind == want["object"]["kind"]
+                           and r.sim.model.wetness == want["cloth"]["wetness"]), scene
+            assert ch.get("wetness") == want["cloth"]["wetness"]  # every tab shows the new scene's values
+        assert r.alive and app._streamer.is_alive()
+    finally:
+        app.stop()
+    assert "Traceback" not in capsys.readouterr().err
