@@ -19,7 +19,8 @@ from wetcloth.record import record_simulation  # ImportError: the app has no Rec
 RECORDINGS_DIR = Path("recordings")
 
 
-def add_record_button(app, gui) -> None:
+def add_record_button(app, gui) -> dict:
+    """Add the Record folder to the GUI; returns its handles (duration, button, bar, status)."""
     state = {"busy": False, "last": 0.0}
     lock = threading.Lock()
     with gui.add_folder("Record"):
@@ -68,3 +69,5 @@ def add_record_button(app, gui) -> None:
             threading.Thread(target=work, args=(sim, seconds, out), name="wetcloth-record", daemon=True).start()
 
         app.channel.command("call", take_copy)
+
+    return {"duration": duration, "button": button, "bar": bar, "status": status}

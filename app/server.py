@@ -269,8 +269,7 @@ class App:
             self._bind("colouring", g.add_dropdown("Colouring", MODES, initial_value=v["colouring"]))
             self.colorbar = g.add_image(colorbar_image(), label=None)
             self.legend = g.add_markdown("")
-        if self._record is not None:
-            self._record(self, g)
+        self.record_controls = self._record(self, g) if self._record is not None else None
 
     def _bind(self, name: str, handle, to_value=lambda x: x, to_gui=lambda x: x) -> None:
         """Wire a GUI input to a control: validate, queue, and write back a clamped or refused value."""

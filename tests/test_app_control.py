@@ -363,3 +363,26 @@ def test_every_choice_of_every_dropdown_applies_and_is_drawn(capsys):
     finally:
         app.stop()
     assert "Traceback" not in capsys.readouterr().err
+
+
+def test_record_button_records_a_copy_while_the_simulation_goes_on(tmp_path, monkeypatch):
+    pytest.importorskip("wetcloth.record")
+    from wetcloth_app.server import App
+
+    monkeypatch.chdir(tmp_path)
+    app = App("one_pinch", {"cloth.resolution": 6}, port=0)
+    try:
+        rec = app.record_controls
+        assert rec is not None, "wetcloth.record exists, so the app has a Record button"
+        rec["duration"].value = 0.1
+        assert wait_for(lambda: app.runner.sim.state.t_s > 0.01)
+        for callback in rec["button"]._impl.update_cb:  # what a click runs
+            callback(None)
+        assert wait_for(lambda: "Recorded" in rec["status"].content or "failed" in rec["status"].content, 120.0)
+        assert "Recorded" in rec["status"].content, rec["status"].content
+        (folder,) = (tmp_path / "recordings").iterdir()
+        written = {p.name for p in folder.rglob("*") if p.is_file()}
+        assert {"summary.csv", "timeseries.csv"} <= written, written
+        assert not rec["button"].disabled and app.runner.alive
+    finally:
+        app.stop()
