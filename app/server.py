@@ -171,7 +171,7 @@ class App:
         """Drag up and down: the pull height, live. Drag across: the pinch moves there (a restart)."""
 
         @handle.on_update
-        def _(event) -> None:
+        async def _(event) -> None:  # async: viser then keeps the start/update/end order (no awaits here)
             phase = getattr(event, "phase", "update")
             if phase == "start":
                 self._drag[i] = (np.array(handle.position, float), self.channel.get("pull_height_cm"),

@@ -386,3 +386,36 @@ def test_record_button_records_a_copy_while_the_simulation_goes_on(tmp_path, mon
         assert not rec["button"].disabled and app.runner.alive
     finally:
         app.stop()
+
+
+def test_dragging_a_pinch_handle_sets_the_height_live_and_moves_the_pinch_across():
+    import asyncio
+    from types import SimpleNamespace
+
+    from wetcloth_app.server import App
+
+    app = App("one_pinch", {"cloth.resolution": 11}, port=0, record_button=False)
+    try:
+        assert wait_for(lambda: len(app._pinch_nodes) == 2)
+        handle = app._pinch_nodes[1]
+        callbacks = handle._impl_aux.update_cb
+
+        def drag(phase, position):
+            handle.position = position
+            for cb in callbacks:
+                asyncio.run(cb(SimpleNamespace(phase=phase, target=handle)))
+
+        p0 = np.array(handle.position)
+        h0 = app.channel.get("pull_height_cm")
+        drag("start", tuple(p0))
+        drag("update", tuple(p0 + [0.0, 0.0, 0.07]))  # 7 cm up: the pull height follows, live
+        assert app.channel.get("pull_height_cm") == pytest.approx(h0 + 7.0)
+        assert wait_for(lambda: app.runner.sim.control.pull_height_m == pytest.approx((h0 + 7.0) / 100))
+        serial = app.runner._model_serial
+        drag("end", tuple(p0 + [0.06, -0.03, 0.07]))  # 6 cm along x and -3 cm along y on the table
+        assert wait_for(lambda: app.runner._model_serial > serial)
+        (u, v), = app.runner.points
+        assert (u, v) == pytest.approx((0.5 + 0.06 / 0.3, 0.5 - 0.03 / 0.3))  # a 30 cm cloth
+        assert app.runner.sim.model.pinches[0].uv == pytest.approx((u, v))
+    finally:
+        app.stop()
