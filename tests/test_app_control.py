@@ -419,3 +419,30 @@ def test_dragging_a_pinch_handle_sets_the_height_live_and_moves_the_pinch_across
         assert app.runner.sim.model.pinches[0].uv == pytest.approx((u, v))
     finally:
         app.stop()
+
+
+def test_a_click_on_the_cloth_places_the_pinch_there():
+    from types import SimpleNamespace
+
+    from wetcloth_app.server import App
+
+    app = App("one_pinch", {"cloth.resolution": 11, "pull.height_m": 0.0}, port=0, record_button=False, playing=False)
+    try:
+        f = app.runner.latest()
+        # Straight down onto the cloth point at cloth coordinates (0.3, 0.7), between grid points.
+        x, y, z = f.vertices[:, 0].min() + 0.3 * 0.3, f.vertices[:, 1].min() + 0.7 * 0.3, f.vertices[:, 2].max()
+        event = SimpleNamespace(ray_origin=(x, y, z + 0.5), ray_direction=(0.0, 0.0, -1.0))
+        serial = app.runner._model_serial
+        for entry in app.cloth._impl.click_cb:
+            entry.callback(event)
+        assert wait_for(lambda: app.runner._model_serial > serial)
+        assert app.runner.points == [pytest.approx([0.3, 0.7])]
+        assert app.runner.sim.model.pinches[0].uv == pytest.approx((0.3, 0.7))
+        app.channel.set("click_places_pinch", False)  # the checkbox off: clicks only look
+        serial = app.runner._model_serial
+        for entry in app.cloth._impl.click_cb:
+            entry.callback(SimpleNamespace(ray_origin=(0.0, 0.0, 0.5), ray_direction=(0.0, 0.0, -1.0)))
+        time.sleep(0.3)
+        assert app.runner._model_serial == serial
+    finally:
+        app.stop()
