@@ -238,7 +238,7 @@ def _plot(rows: list[dict], path) -> None:
             fontsize=8, color="grey")
     ax.set_xlabel("points")
     ax.set_ylabel("frames per second (1/60 s simulated each)")
-    ax.set_title("wetcloth bench speed (scene one_pinch)")
+    ax.set_title(f"wetcloth bench speed (scene {rows[0]['scene'] if rows else ''})")
     ax.legend(fontsize=8)
     ax.grid(True, which="both", alpha=0.3)
     save_figure(fig, path)
