@@ -44,15 +44,17 @@ def nice_ceiling(x: float) -> float:
     return 10.0 * e
 
 
-def vertex_colors(mode: str, values: np.ndarray | None, touching: np.ndarray | None, scale_max: float,
+def vertex_colors(mode: str, values: np.ndarray | None, touching: np.ndarray | None, scale: tuple[float, float],
                   n: int) -> np.ndarray:
     """(n, 3) RGB floats for one colouring ``mode``.
 
     ``values`` is the scalar shown by the scalar modes (kPa for the pressure
-    difference, mm for the gap height), mapped linearly from 0 to ``scale_max``.
+    difference, mm for the gap height), mapped linearly from ``scale = (lo, hi)``
+    to the colour map's ends.
     """
     if mode in ("pressure difference", "gap height") and values is not None:
-        return colormap(np.asarray(values, float) / max(scale_max, 1e-12))
+        lo, hi = scale
+        return colormap((np.asarray(values, float) - lo) / max(hi - lo, 1e-12))
     if mode == "contact / lifted" and touching is not None:
         return np.where(np.asarray(touching, bool)[:, None], CONTACT_RGB, LIFTED_RGB)
     return np.broadcast_to(np.asarray(CLOTH_RGB), (n, 3)).copy()

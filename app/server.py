@@ -134,11 +134,14 @@ class App:
             self._incidence = incidence(f.faces, len(f.vertices))
         mode = self.channel.get("colouring")
         values = {"pressure difference": f.dp_kpa, "gap height": f.gap_mm}.get(mode)
-        scale = 1.0
+        scale = (0.0, 1.0)
         if values is not None:
-            floor = 1.0 if mode == "pressure difference" else 5.0  # kPa, mm
-            scale = max(self._scale.get(mode, floor), nice_ceiling(float(np.max(values, initial=0.0))))
-            self._scale[mode] = scale
+            # From 0 (or below, for a pocket above atmospheric pressure) to the largest value seen
+            # since the last rebuild, rounded to a readable number: the legend does not flicker.
+            lo0, hi0 = self._scale.get(mode, (0.0, 1.0 if mode == "pressure difference" else 5.0))  # kPa, mm
+            lo = min(lo0, -nice_ceiling(-float(np.min(values))) if np.min(values) < 0 else 0.0)
+            hi = max(hi0, nice_ceiling(float(np.max(values))) if np.max(values) > 0 else 0.0)
+            scale = self._scale[mode] = (lo, hi)
         rgb = vertex_colors(mode, values, f.touching, scale, len(f.vertices))
         self._legend_for(mode, scale)
         return mesh_glb(f.vertices, f.faces, rgb, vertex_faces=self._incidence)
@@ -158,7 +161,6 @@ class App:
             node.remove()
         self._pinch_nodes = []
         self._drag.clear()
-        self._scale = {}
         for i, p in enumerate(f.pinch_positions):
             marker = s.scene.add_icosphere(f"/pinch_{i}", radius=0.006, color=PINCH_RGB, position=tuple(p),
                                            cast_shadow=False, receive_shadow=False)
@@ -288,12 +290,14 @@ class App:
     _note = ""
     _legend_text = None
 
-    def _legend_for(self, mode: str, scale: float) -> None:
+    def _legend_for(self, mode: str, scale: tuple[float, float]) -> None:
+        lo, hi = scale
         if mode == "pressure difference":
-            text = (f"Pressure difference P_o − P_pocket across the cloth: **0 kPa** (dark) to "
-                    f"**{scale:g} kPa** (yellow); zero off sealed pockets.")
+            text = (f"Pressure difference P_o − P_pocket across the cloth: **{lo:g} kPa** (dark) to "
+                    f"**{hi:g} kPa** (yellow); zero off sealed pockets"
+                    + (", below zero where a pocket is above atmospheric pressure." if lo < 0 else "."))
         elif mode == "gap height":
-            text = f"Gap between cloth and object: **0 mm** (dark) to **{scale:g} mm** (yellow)."
+            text = f"Gap between cloth and object: **{lo:g} mm** (dark) to **{hi:g} mm** (yellow)."
         elif mode == "contact / lifted":
             text = "Blue: touching the object. Orange: lifted."
         else:
@@ -325,9 +329,12 @@ class App:
             return
         new_frame = f.serial != self._last_serial
         self._last_serial = f.serial
+        model_changed = f.model_serial != self._model_serial
+        if model_changed:
+            self._scale = {}
         glb = self._cloth_glb(f)
         with self.server.atomic():
-            if f.model_serial != self._model_serial:
+            if model_changed:
                 self._redraw_model(f)
                 self._model_serial = f.model_serial
             self.cloth.glb_data = glb

@@ -446,3 +446,17 @@ def test_a_click_on_the_cloth_places_the_pinch_there():
         assert app.runner._model_serial == serial
     finally:
         app.stop()
+
+
+def test_colouring_maps_the_range_onto_the_colour_map_ends():
+    from wetcloth_app.colour import _STOPS, nice_ceiling, vertex_colors
+
+    rgb = vertex_colors("pressure difference", np.array([-2.0, 3.0, 8.0, 100.0]), None, (-2.0, 8.0), 4)
+    np.testing.assert_allclose(rgb[0], _STOPS[0])  # the low end
+    np.testing.assert_allclose(rgb[2], _STOPS[-1])  # the high end
+    np.testing.assert_allclose(rgb[3], _STOPS[-1])  # beyond it: clipped, not wrapped
+    np.testing.assert_allclose(rgb[1], 0.5 * (_STOPS[4] + _STOPS[4]))  # the middle stop of nine
+    touching = np.array([True, False])
+    c = vertex_colors("contact / lifted", None, touching, (0, 1), 2)
+    assert not np.allclose(c[0], c[1])
+    assert [nice_ceiling(x) for x in (0.7, 1.0, 1.3, 2.2, 3.0, 7.0, 0.042)] == [1.0, 1.0, 2.0, 2.5, 5.0, 10.0, 0.05]
