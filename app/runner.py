@@ -36,6 +36,10 @@ MAX_LAG_S = 0.1  # behind real time by more than this: run in slow motion rather
 # or --set cloth.resolution says otherwise (measured, see README "App").
 RESOLUTIONS = (10, 12, 16, 20, 25, 30, 40, 50)
 DEFAULT_RESOLUTION = 20
+# Wall seconds per simulated second of the default scene, per integrator and resolution,
+# measured with `python -m wetcloth_app.measure_cost` on the 2-core development machine
+# (shared with other work while measured): shown beside the resolution choice.
+MEASURED_COST_S_PER_S: dict[str, dict[int, float]] = {}
 
 
 def settings(scenes: tuple[str, ...], integrators: tuple[str, ...]) -> dict[str, Setting]:
@@ -431,4 +435,5 @@ class SimulationRunner:
 
 
 __all__ = ["SimulationRunner", "Frame", "ControlError", "settings", "RESOLUTIONS", "DEFAULT_RESOLUTION",
+           "MEASURED_COST_S_PER_S",
            "PINCH_MODES", "OBJECTS", "FRAME_S"]

@@ -23,7 +23,7 @@ from .colour import MODES, colorbar_image, nice_ceiling, vertex_colors
 from .control import ControlError
 from .glb import incidence, mesh_glb
 from .picking import ray_hit_uv
-from .runner import RESOLUTIONS, SimulationRunner
+from .runner import MEASURED_COST_S_PER_S, RESOLUTIONS, SimulationRunner
 
 PLOT_HZ = 4.0  # the uPlot chart is redrawn this often
 PLOT_POINTS = 600  # at most this many samples sent per redraw
@@ -256,6 +256,7 @@ class App:
             self._bind("resolution", g.add_dropdown("Resolution", options, initial_value=str(v["resolution"]),
                                                     hint="Points per side; a change restarts the scene"),
                        to_value=int, to_gui=str)
+            self.cost_note = g.add_markdown("")
             play, pause = g.add_button("Play"), g.add_button("Pause")
             step, reset = g.add_button("Step"), g.add_button("Reset")
             play.on_click(lambda _: self.channel.set("playing", True))
@@ -392,9 +393,20 @@ class App:
         if self.status.content != text:
             self.status.content = text
 
+    def _cost_text(self, integrator: str) -> str:
+        costs = MEASURED_COST_S_PER_S.get(integrator)
+        if not costs:
+            return f"No measured cost for {integrator}: watch the real-time factor."
+        cells = ", ".join(f"{r}: {c:.2g}" for r, c in sorted(costs.items()))
+        return (f"Wall seconds per simulated second with {integrator} (measured on two cores; below 1 runs "
+                f"in real time): {cells}")
+
     def _sync_controls(self) -> None:
         """Show values the simulation decided (a new scene's, a refused change undone) in every tab."""
         values = self.channel.values()
+        text = self._cost_text(values["integrator"])
+        if self.cost_note.content != text:
+            self.cost_note.content = text
         for name, (handle, to_gui) in self._handles.items():
             want = to_gui(values[name])
             if handle.value != want:
