@@ -5,7 +5,7 @@ import pytest
 
 from wetcloth import Simulation
 
-INTEGRATORS = ["symplectic", "implicit"]
+INTEGRATORS = ["symplectic", "implicit", "xpbd"]
 
 
 def make_sim(scene=None, **overrides) -> Simulation:

@@ -116,10 +116,10 @@ class Model:
 # Implicit Euler is stable at far larger steps, but at 1/240 s a rising tent peels
 # several rings of contact per step (more solver passes) and sealed pockets fragment
 # at the rim; 1 ms agrees with the symplectic reference (see README).
-DEFAULT_DT_S = {"symplectic": 1.0 / 600.0, "implicit": 1.0 / 1000.0, "projective": 1.0 / 60.0}
-# Projective dynamics: substeps per step and local/global passes per substep when the scene gives 0.
-DEFAULT_SUBSTEPS = {"projective": 10}
-DEFAULT_ITERATIONS = {"projective": 1}
+DEFAULT_DT_S = {"symplectic": 1.0 / 600.0, "implicit": 1.0 / 1000.0, "projective": 1.0 / 60.0, "xpbd": 1.0 / 60.0}
+# Substeps per step and passes per substep (projective, xpbd) when the scene gives 0.
+DEFAULT_SUBSTEPS = {"projective": 10, "xpbd": 20}
+DEFAULT_ITERATIONS = {"projective": 1, "xpbd": 1}
 
 
 def _place(collider: Collider, size_m: float, uv: np.ndarray, gap_m: float) -> tuple[np.ndarray, np.ndarray]:

@@ -114,7 +114,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "hold_edge": Key("bool", False, "hold the cloth's free edge where it starts (the rim of the sealed-piston experiment)"),
     },
     "solver": {
-        "integrator": Key("str", "implicit", "time integrator", choices=("symplectic", "implicit", "projective")),
+        "integrator": Key("str", "xpbd", "time integrator", choices=("symplectic", "implicit", "projective", "xpbd")),
         "dt_s": _f(0.0, 0.0, 0.1, "step size; 0 picks the integrator's default (symplectic 1/600 s with stable substeps, "
                    "implicit 1/1000 s, projective 1/60 s: one frame)"),
         "substeps": Key("int", 0, "projective: backward Euler substeps per step (0 picks its default, 10); the cost "

@@ -1,0 +1,139 @@
+"""The small-steps XPBD integrator (the default): its pieces against the laws they stand for.
+
+The physical-law tests of test_core_physics.py and test_wet_physics.py run it
+too (tests/conftest.py, INTEGRATORS). These check what is particular to it: the
+pull is the cloth's weight (XPBD's impulses conserve momentum), the pockets'
+pressure solves Boyle's law implicitly, the substeps converge at first order,
+the compiled sweep is the NumPy sweep, it is stable at every corner of the
+parameter box at its largest accepted step, and its knobs are validated.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from wetcloth import SceneError, observables
+from wetcloth.solvers import _xpbd_kernels
+from wetcloth.solvers.xpbd import SmallStepsXPBD
+
+from conftest import make_sim
+
+G = 9.8
+
+
+def _hanging(resolution=10, **kw):
+    return make_sim(None, object__kind="none", pull__points=[[0.0, 1.0], [1.0, 1.0]], pull__height_m=0.0,
+                    cloth__resolution=resolution, solver__integrator="xpbd", **kw)
+
+
+def test_pull_of_a_hanging_cloth_at_rest_is_its_weight():
+    """Momentum: a cloth hanging at rest from two pinched corners (drag and damping let it settle
+    in 3 s) is held by its weight, sum m_i g, within 1% (XPBD's constraint impulses conserve
+    momentum, so the pinches' reaction read from them is the force that holds the cloth)."""
+    sim = _hanging(cloth__damping_s=1e-3, cloth__air_drag_kg_m2_s=3.0)
+    sim.advance(3.0, record=False)
+    assert sim.summary()["kinetic_energy_j"] < 1e-6
+    weight = float(np.asarray(sim.model.mass_kg).sum()) * G
+    assert observables.pull_force_n(sim.model, sim.state) == pytest.approx(weight, rel=0.01)
+
+
+def test_pocket_pressure_solves_boyle_implicitly():
+    """Boyle (eq. 3.8) at the end of the substep: the pressure difference q that the solver applies to
+    a sealed pocket satisfies (q + P_o) (V* + c q) = K, with V* the volume after the prediction and
+    c q the volume the pressure's own displacement adds (relative 1e-12); and the displacement
+    h^2 q g / m it applies does change the volume by c q."""
+    sim = make_sim(None, cloth__resolution=10, cloth__wetness=1.0, air__initial_volume_cm3=400.0,
+                   pull__points=[[0.5, 0.5]], pull__hold_edge=True, solver__integrator="xpbd")
+    sim.advance(0.1, record=False)
+    s, st, air = sim.solver, sim.state, sim.solver.forces.air
+    h = sim.model.dt_s / s.substeps
+    x = st.x.copy()
+    d, n = sim.model.collider.query(x)
+    air.update(st, x, d, n, 0.0)
+    k = int(np.flatnonzero(st.pocket_sealed)[0])
+    assert air.stiffness[k] > 0
+    rng = np.random.default_rng(3)
+    x_pred = x + 1e-4 * rng.standard_normal(x.shape) * s.free[:, None]
+    q = s._pressure(st, air, x_pred, x, h)[k]
+    P_o = sim.model.atmospheric_pressure_pa
+    sel = air.grad_label == k
+    pt, g = air.grad_point[sel], air.grad[sel]
+    V_star = st.pocket_volume_m3[k] + float((g * (x_pred[pt] - x[pt])).sum())
+    c = h * h * float(((g * g).sum(axis=1) * s.inv_mass[pt]).sum())
+    K = st.pocket_air_pa_m3[k]
+    assert (q + P_o) * (V_star + c * q) == pytest.approx(K, rel=1e-12)
+    moved = h * h * q * g * s.inv_mass[pt, None]
+    assert float((g * moved).sum()) == pytest.approx(c * q, rel=1e-12)
+
+
+def test_substeps_converge_at_first_order():
+    """Substeps: a cloth hanging from two corners, positions at t = 0.2 s against 320 substeps per
+    1/60 s; doubling the substeps from 10 to 20 to 40 divides the error by 1.5 to 2.6 each time
+    (first order in the substep, as symplectic Euler)."""
+
+    def run(sub):
+        sim = _hanging(resolution=8, solver__substeps=sub)
+        sim.advance(0.2, record=False)
+        return sim.state.x.copy()
+
+    ref = run(320)
+    errors = [np.abs(run(s) - ref).max() for s in (10, 20, 40)]
+    ratios = [errors[0] / errors[1], errors[1] / errors[2]]
+    assert all(1.5 < r < 2.6 for r in ratios), (errors, ratios)
+
+
+@pytest.mark.skipif(not _xpbd_kernels.AVAILABLE, reason="numba is not installed: only the NumPy sweep exists")
+def test_compiled_sweep_is_the_numpy_sweep():
+    """The numba kernels visit the constraints in the NumPy sweep's order: 0.3 s of a wet pull with a
+    trapped pocket ends at the same positions either way (1e-9 m: rounding only)."""
+    out = []
+    for compiled in (True, False):
+        sim = make_sim("thesis_one_pinch_400cm3", cloth__resolution=12, solver__integrator="xpbd")
+        sim.solver.compiled = compiled
+        sim.advance(0.3, record=False)
+        out.append(sim.state.x.copy())
+    assert np.abs(out[0] - out[1]).max() < 1e-9
+
+
+CORNERS = [(w, a, h) for w in (0.0, 1.0) for a in (0.0, 2000.0) for h in (0.0, 0.30)]
+
+
+@pytest.mark.parametrize("wetness,air_cm3,height_m", CORNERS)
+def test_parameter_box_corners_at_the_largest_accepted_step(wetness, air_cm3, height_m):
+    """Stability at the extremes at the largest step the schema accepts: solver.dt_s = 0.1 s in one
+    substep of one pass (resolution 12, a pull at 1 m/s). Every corner of wetness {0, 1} x trapped
+    air {0, 2000 cm^3} x pull height {0, 0.30 m} stays finite, outside the table by less than 1 mm,
+    below 1 m, with a finite pull force and pocket pressure, and the pinch reaches its height."""
+    sim = make_sim("thesis_one_pinch_0cm3", cloth__resolution=12, cloth__wetness=wetness,
+                   air__initial_volume_cm3=air_cm3, pull__height_m=height_m, pull__speed_m_s=1.0,
+                   solver__integrator="xpbd", solver__dt_s=0.1, solver__substeps=1, solver__iterations=1)
+    sim.advance(1.0, record=False)
+    s = sim.summary()
+    assert s["finite"]
+    assert s["min_height_m"] > -1e-3
+    assert s["max_height_m"] < 1.0
+    assert s["pull_height_m"] == pytest.approx(height_m, abs=1e-9)
+    assert math.isfinite(s["pull_force_n"]) and math.isfinite(s["pocket_pressure_pa"])
+
+
+@pytest.mark.parametrize("key,value", [("solver.substeps", -1), ("solver.substeps", 2.5), ("solver.iterations", 1001),
+                                       ("solver.integrator", "pbd")])
+def test_bad_knobs_name_key_value_and_range(key, value):
+    """A bad solver value is one SceneError naming the key, the value and what is allowed."""
+    with pytest.raises(SceneError) as err:
+        make_sim(None, **{key.replace(".", "__"): value})
+    msg = str(err.value)
+    assert key in msg and repr(value) in msg
+    assert ("[0, " in msg) or ("one of" in msg and "'xpbd'" in msg)
+
+
+def test_default_is_xpbd_one_frame_in_twenty_substeps():
+    """The defaults: solver.integrator = 'xpbd', a step of one frame (1/60 s) in 20 substeps of one pass."""
+    sim = make_sim(None, cloth__resolution=6)
+    assert isinstance(sim.solver, SmallStepsXPBD)
+    assert sim.model.dt_s == pytest.approx(1.0 / 60.0)
+    assert (sim.solver.substeps, sim.solver.iterations) == (20, 1)
+    sim.step()
+    assert sim.solver.last_iterations == 20
+    assert observables.is_finite(sim.state)

@@ -1,0 +1,323 @@
+"""Small-steps XPBD: a frame in substeps of one Gauss-Seidel pass over the constraints (Macklin et al. 2016, 2019).
+
+Each substep of h = dt / substeps predicts the positions from the explicit
+forces, then projects them onto the constraints, each along its own current
+gradient, with its compliance (XPBD): the stiff springs become nearly exact
+constraints and, unlike a solver with one isotropic matrix, a spring resists
+only its own stretching, so the cloth bends and drapes freely at any step.
+Macklin et al. (2019) show that for a fixed cost many substeps of one pass
+beat few substeps of many passes; ``solver.substeps`` is that knob
+(``solver.iterations`` more passes per substep).
+
+What each effect becomes:
+
+* springs: the constraint C = |x_j - x_i| - L with compliance 1/k, or
+  1/(compression_ratio k) in compression (ratio 0: tension only); their
+  damping c along the spring is XPBD's constraint damping (Macklin 2016
+  eq. 26). On the grid the springs fall into eight families of disjoint
+  springs (rows, columns and both diagonals, each by parity), so a pass is
+  eight vectorised Gauss-Seidel sweeps over strided slices.
+* bending: the linear second-difference constraints of
+  :func:`wetcloth.cloth.bending_matrix` with compliance h_s^2 / B, projected
+  together (Jacobi, with a denominator that keeps it stable when stiff).
+* drag: implicit per point; gravity and adhesion (bounded) explicit.
+* pockets: the pressure is implicit per sealed pocket. After the prediction,
+  the pocket's volume V* follows from its gradient g = dV/dx; the pressure
+  force q g (q = P - P_o) moves the points by h^2 q g / m, which changes the
+  volume by c q with c = h^2 sum |g|^2 / m; Boyle, q + P_o = K / (V* + c q),
+  is a quadratic in q solved exactly. That is Boyle's stiffness (K / V^2) g g^T
+  treated implicitly, for the cost of a few sums per pocket; an open pocket,
+  one on its volume floor, or one held at the entry pressure pushes with its
+  current pressure.
+* pinches and the held edge: kinematic (zero inverse mass); the fingertip's
+  grip: a zero-length constraint of compliance 1/k_grip per gripped point.
+* contact: points are projected out of the object along the tangent plane at
+  their nearest surface point (the object is queried exactly once per step;
+  one exact projection at the end); the projection depth per substep is the
+  normal force (m depth / h^2), and Coulomb friction (eq. 3.5) acts on the
+  substep's tangential motion with it (Macklin 2014).
+
+The pull is the pinched points' reaction in the step's last substep: their mass
+times acceleration minus gravity, pressure, adhesion and the constraints' forces
+on them (each constraint's correction over h^2: XPBD's impulses conserve
+momentum, so this is the force that holds the cloth).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import cloth
+from ..forces.contact import apply_friction, update_touching
+from . import _xpbd_kernels as kernels
+from .base import Solver
+
+
+class _Family:
+    """One family of springs that share no point: two strided views of the (n, n, 3) positions."""
+
+    def __init__(self, sl_i, sl_j, rest, k, c):
+        self.sl_i, self.sl_j = sl_i, sl_j
+        self.rest = rest[..., None]
+        self.k = k[..., None]
+        self.c = c[..., None]
+
+
+class SmallStepsXPBD(Solver):
+    name = "xpbd"
+
+    def __init__(self, model):
+        super().__init__(model)
+        m = model
+        n = m.n
+        self.n = n
+        expected = np.vstack([cloth.structural_springs(n), cloth.shear_springs(n)])
+        if m.springs.shape != expected.shape or not np.array_equal(m.springs, expected):
+            raise ValueError("the xpbd integrator needs the grid cloth's spring order")
+        self.mass = np.asarray(m.mass_kg)
+        inv = np.where(np.asarray(m.pinned), 0.0, 1.0 / self.mass)
+        self.W = inv.reshape(n, n, 1)
+        self.inv_mass = inv
+        self.ratio = float(m.scene["cloth"]["compression_ratio"])
+        rest, k = np.asarray(m.rest_length_m), np.asarray(m.stiffness_n_m)
+        c = np.asarray(m.damping_n_s_m) if self.forces.damping else np.zeros_like(k)
+        sizes = [n * (n - 1), (n - 1) * n, (n - 1) ** 2, (n - 1) ** 2]
+        off = np.concatenate([[0], np.cumsum(sizes)])
+        shapes = [(n, n - 1), (n - 1, n), (n - 1, n - 1), (n - 1, n - 1)]
+        fam = lambda a, q: a[off[q]:off[q + 1]].reshape(shapes[q])
+        self.families = []
+        for p in (0, 1):
+            s = slice(p, None, 2)
+            # rows (0, 1), by column parity
+            self.families.append(_Family((slice(None), slice(p, n - 1, 2)), (slice(None), slice(p + 1, n, 2)),
+                                         fam(rest, 0)[:, s], fam(k, 0)[:, s], fam(c, 0)[:, s]))
+            # columns (1, 0), by row parity
+            self.families.append(_Family((slice(p, n - 1, 2), slice(None)), (slice(p + 1, n, 2), slice(None)),
+                                         fam(rest, 1)[s], fam(k, 1)[s], fam(c, 1)[s]))
+            # diagonals (1, 1) and (1, -1), by row parity
+            self.families.append(_Family((slice(p, n - 1, 2), slice(0, n - 1)), (slice(p + 1, n, 2), slice(1, n)),
+                                         fam(rest, 2)[s], fam(k, 2)[s], fam(c, 2)[s]))
+            self.families.append(_Family((slice(p, n - 1, 2), slice(1, n)), (slice(p + 1, n, 2), slice(0, n - 1)),
+                                         fam(rest, 3)[s], fam(k, 3)[s], fam(c, 3)[s]))
+        # The same sweep order as flat arrays, for the compiled sweep.
+        I = np.arange(m.n_points).reshape(n, n)
+        self.sweep = tuple(np.ascontiguousarray(np.concatenate(a)) for a in zip(*[
+            (I[f.sl_i].ravel(), I[f.sl_j].ravel(), f.rest.ravel(), f.k.ravel(), f.c.ravel()) for f in self.families]))
+        self.compiled = kernels.AVAILABLE
+        self._dummy = np.zeros((1, 3))
+        # Bending: stencils (a, b, c) along rows and columns, stiffness B / h_s^2 each.
+        self.bending = m.has("bending")
+        if self.bending:
+            st = cloth.bending_stencils(n)
+            self.st = st
+            self.kb = float(m.bending[st[0, 0], st[0, 2]])  # B / h_s^2: the product of a stencil's two ends
+            self.st_w = inv[st[:, 0]] + 4.0 * inv[st[:, 1]] + inv[st[:, 2]]
+        self.g_norm = float(np.linalg.norm(m.gravity_m_s2))
+        self.substeps = max(1, int(m.substeps))
+        self.iterations = max(1, int(m.iterations))
+        self.last_iterations = 0
+        self.last_contacts = 0
+
+    # -- constraint passes --------------------------------------------------------------
+    def _spring_pass(self, x: np.ndarray, x_prev: np.ndarray, h: float, fc=None) -> None:
+        """One Gauss-Seidel sweep over the springs; ``fc`` (N, 3) collects corrections times h^2 / force."""
+        if self.compiled:
+            si, sj, rest, k, c = self.sweep
+            kernels.spring_sweep(x, x_prev, self.inv_mass, si, sj, rest, k, c, self.ratio, h,
+                                 self._dummy if fc is None else fc, fc is not None)
+            return
+        X = x.reshape(self.n, self.n, 3)
+        FC = fc.reshape(self.n, self.n, 3) if fc is not None else None
+        Xp = x_prev.reshape(self.n, self.n, 3)
+        W = self.W
+        ratio = self.ratio
+        for f in self.families:
+            xi, xj = X[f.sl_i], X[f.sl_j]
+            wi, wj = W[f.sl_i], W[f.sl_j]
+            d = xj - xi
+            length = np.sqrt((d * d).sum(axis=-1, keepdims=True))
+            u = d / np.maximum(length, 1e-15)
+            C = length - f.rest
+            k = np.where(C > 0, f.k, ratio * f.k)
+            active = k > 0
+            alpha = np.where(active, 1.0 / (np.where(active, k, 1.0) * h * h), 0.0)
+            gamma = np.where(active, f.c / (np.where(active, k, 1.0) * h), 0.0)
+            rate = ((xj - Xp[f.sl_j] - xi + Xp[f.sl_i]) * u).sum(axis=-1, keepdims=True)
+            wsum = wi + wj
+            dlam = np.where(active, -(C + gamma * rate) / ((1.0 + gamma) * wsum + alpha + 1e-300), 0.0)
+            corr = dlam * u
+            xi -= wi * corr
+            xj += wj * corr
+            if FC is not None:  # the constraint's force on each end, times h^2
+                FC[f.sl_i] -= corr
+                FC[f.sl_j] += corr
+
+    def _bending_pass(self, x: np.ndarray, h: float, fc=None) -> None:
+        st = self.st
+        if self.compiled:
+            kernels.bending_sweep(x, self.inv_mass, st, self.st_w, self.kb, h, self._dummy if fc is None else fc,
+                                  fc is not None)
+            return
+        a, b, c = st[:, 0], st[:, 1], st[:, 2]
+        C = x[a] - 2.0 * x[b] + x[c]
+        alpha = 1.0 / (self.kb * h * h)
+        # Jacobi over overlapping stencils: each point is in up to six; the factor keeps it stable when stiff.
+        lam = -C / (6.0 * self.st_w + alpha)[:, None]
+        inv = self.inv_mass
+        dx = np.zeros_like(x)
+        for idx, coef in ((a, 1.0), (b, -2.0), (c, 1.0)):
+            w = coef * inv[idx]
+            for comp in range(3):
+                dx[:, comp] += np.bincount(idx, weights=w * lam[:, comp], minlength=len(x))
+                if fc is not None:
+                    fc[:, comp] += np.bincount(idx, weights=coef * lam[:, comp], minlength=len(x))
+        x += dx
+
+    # -- pockets ----------------------------------------------------------------------------
+    def _pressure(self, state, air, x_pred: np.ndarray, x: np.ndarray, h: float) -> np.ndarray:
+        """q = P - P_o per pocket at the substep's end, Boyle's law solved implicitly (see module doc)."""
+        P_o = self.model.atmospheric_pressure_pa
+        pt, lab, g = air.grad_point, air.grad_label, air.grad
+        M = len(state.pocket_pressure_pa)
+        q = np.asarray(state.pocket_pressure_pa, float) - P_o
+        if M == 0 or not len(pt):
+            return q
+        inv = self.inv_mass[pt]
+        dV = np.bincount(lab, weights=(g * (x_pred[pt] - x[pt])).sum(axis=1), minlength=M)
+        c = h * h * np.bincount(lab, weights=(g * g).sum(axis=1) * inv, minlength=M)
+        K = np.asarray(state.pocket_air_pa_m3, float)
+        V = np.asarray(state.pocket_volume_m3, float)
+        boyle = (air.stiffness > 0) & np.asarray(state.pocket_sealed)
+        Vs = V + dV
+        # c q^2 + (V* + c P_o) q + (P_o V* - K) = 0, the root with V* + c q > 0, written without cancellation.
+        disc = np.sqrt(np.maximum((Vs - c * P_o) ** 2 + 4.0 * c * K, 0.0))
+        q_imp = 2.0 * (K - P_o * Vs) / np.maximum(Vs + c * P_o + disc, 1e-300)
+        return np.where(boyle & (Vs + c * P_o + disc > 0), q_imp, q)
+
+    # -- the step -----------------------------------------------------------------------------
+    def _step(self, state, control, dt: float) -> None:
+        m = self.model
+        n_sub = self.substeps
+        h = dt / n_sub
+        x, v = state.x, state.v
+        x0 = x.copy()
+        N = m.n_points
+        pin = self.pinned
+        # The object is queried once per step; within it each point's gap follows the tangent
+        # plane at its nearest surface point, d + n . (x - x0) (one exact projection at the end).
+        d, n = self.contact_geometry(state)
+        if not self.contact:
+            d, n = np.full(N, np.inf), np.zeros((N, 3))
+        finite = np.isfinite(d)
+        air = self.forces.air
+        grip = getattr(self.forces, "grip", None)
+        clamp = getattr(self.forces, "film_clamp_n", None)
+        clamp = np.zeros(N) if clamp is None else np.asarray(clamp, float)
+        adh_t = (m.adhesion_pa * np.asarray(m.area_m2) if m.has("adhesion") and self.contact else np.zeros(N))
+        drag_keep = self.mass / (self.mass + h * np.asarray(m.drag_n_s_m)) if m.has("drag") else np.ones(N)
+        gravity = np.asarray(m.gravity_m_s2, float)
+        if self.contact:
+            reach = m.spacing_m + 2.0 * dt * np.sqrt(np.einsum("ij,ij->i", v, v)) + 2.0 * dt * dt * self.g_norm
+            cand = np.flatnonzero(finite & self.free & (d < reach))
+        else:
+            cand = np.zeros(0, np.int64)
+        c_d, c_n, c_x0 = d[cand], np.ascontiguousarray(n[cand]), np.ascontiguousarray(x0[cand])
+        x_prev = np.empty_like(x)
+        dk = np.empty(N)
+        f = np.empty_like(x)
+        self.last_contacts = 0
+        reaction = np.zeros((len(pin), 3))
+        for k in range(n_sub):
+            targets = self.advance_pinches(state, control, h, state.t_s + k * h)
+            v_old_pin = v[pin].copy()
+            # Gaps, explicit forces (gravity, adhesion: bounded) and the prediction.
+            self._predict(x, v, x_prev, x0, d, n, finite, gravity, drag_keep, adh_t, h, dk, f)
+            if self.contact and k > 0:
+                update_touching(state.touching, dk, m.touch_gap_m, m.lift_gap_m)
+            x[pin] = targets
+            # Pockets: labels and air carried over at the substep's start, then the pressure
+            # with Boyle's law implicit per pocket.
+            f_air = None
+            if air is not None:
+                air.update(state, x_prev, dk, n, h)
+                q = self._pressure(state, air, x, x_prev, h)
+                pt, lab, g = air.grad_point, air.grad_label, air.grad
+                f_air = np.zeros_like(x)
+                for comp in range(3):
+                    f_air[:, comp] = np.bincount(pt, weights=q[lab] * g[:, comp], minlength=N)
+                step = (h * h) * self.inv_mass[:, None] * f_air
+                if self.contact:
+                    # Suction draws a point at most onto the object within a substep (the contact would
+                    # stop it there): an explicit pull of up to P_o on a cell may not carry it through.
+                    inward = -np.einsum("ij,ij->i", step, n)
+                    over = finite & (inward > np.maximum(dk, 0.0))
+                    if over.any():
+                        step[over] *= (np.maximum(dk[over], 0.0) / inward[over])[:, None]
+                x += step
+            # Constraints (the last substep also collects their forces on the pinched points).
+            fc = np.zeros_like(x) if (len(pin) and k == n_sub - 1) else None
+            for it in range(self.iterations):
+                self._spring_pass(x, x_prev, h, fc)
+                if self.bending:
+                    self._bending_pass(x, h, fc)
+                if grip is not None:
+                    gp = grip.points
+                    w = self.inv_mass[gp]
+                    share = (w / (w + 1.0 / (grip.k * h * h)))[:, None]
+                    x[gp] += share * (grip.targets(state.pinch_height_m) - x[gp])
+            # Contact, friction, velocities.
+            hits = self._contact(x, x_prev, v, cand, c_d, c_n, c_x0, clamp, h)
+            self.last_contacts = max(self.last_contacts, hits)
+            if len(pin):
+                v[pin] = (targets - x_prev[pin]) / h
+                if k == n_sub - 1:
+                    other = f[pin] + fc[pin] / (h * h) + (f_air[pin] if f_air is not None else 0.0)
+                    reaction = self.mass[pin, None] * (v[pin] - v_old_pin) / h - other
+        self.last_iterations = n_sub * self.iterations
+        self.finish_positions(state)
+        if len(pin):
+            self.store_pinch_forces(state, reaction)
+
+    def _predict(self, x, v, x_prev, x0, d, n, finite, gravity, drag_keep, adh_t, h, dk, f) -> None:
+        m = self.model
+        if self.compiled:
+            kernels.predict(x, v, x_prev, x0, d, n, finite, self.mass, gravity, drag_keep, adh_t,
+                            m.capillary_range_m, h, dk, f)
+            return
+        dk[:] = d
+        dk[finite] += np.einsum("ij,ij->i", x[finite] - x0[finite], n[finite])
+        f[:] = self.mass[:, None] * gravity
+        fade = np.where(finite & (adh_t > 0), np.clip(1.0 - np.where(finite, dk, 0.0) / m.capillary_range_m, 0.0, 1.0), 0.0)
+        f -= (adh_t * fade)[:, None] * n
+        v *= drag_keep[:, None]
+        v += (h / self.mass)[:, None] * f
+        x_prev[:] = x
+        x += h * v
+
+    def _contact(self, x, x_prev, v, cand, c_d, c_n, c_x0, clamp, h) -> int:
+        m = self.model
+        if self.compiled:
+            return int(kernels.contact_friction(x, x_prev, v, cand, c_d, c_n, c_x0, self.mass, clamp,
+                                                m.friction_static, m.friction_kinetic, h))
+        hits = 0
+        if len(cand):
+            gap = c_d + np.einsum("ij,ij->i", x[cand] - c_x0, c_n)
+            hit = gap < 0.0
+            hits = int(hit.sum())
+        if hits:
+            pts, nn, depth = cand[hit], c_n[hit], -gap[hit]
+            x[pts] += depth[:, None] * nn
+            vs = (x - x_prev) / h
+            contact = np.zeros(m.n_points, bool)
+            contact[pts] = True
+            dvn = np.zeros(m.n_points)
+            dvn[pts] = depth / h + clamp[pts] * h / self.mass[pts]  # the normal force as a velocity change
+            full_n = np.zeros_like(x)
+            full_n[pts] = nn
+            apply_friction(vs, full_n, contact, dvn, m.friction_static, m.friction_kinetic)
+            x[pts] = x_prev[pts] + h * vs[pts]
+        v[:] = (x - x_prev) / h
+        if hits:
+            vn = np.einsum("ij,ij->i", v[pts], nn)
+            v[pts] -= np.minimum(vn, 0.0)[:, None] * nn
+        return hits
