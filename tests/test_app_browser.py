@@ -4,8 +4,9 @@ What a user does: open the page (it loads, the cloth is drawn: the
 screenshot is not blank), move `Pull height (cm)` to the top on a wet cloth
 with no trapped air (the cloth seals, so lifting it opens a gap at less than
 atmospheric pressure: `Pocket pressure (kPa)` falls below 101.3 and `Gap
-volume (cm³)` rises above 0, within a bounded time), and watch a second tab
-follow a slider moved in the first.
+volume (cm³)` rises above 0, within a bounded time), watch a second tab
+follow a slider moved in the first, and close a tab or kill a whole browser
+without hurting the server.
 
 Skipped where Chromium or playwright is missing, except under CI (env CI
 set), where that is a failure: CI installs Chromium (.ci/run).
@@ -111,6 +112,27 @@ def test_two_tabs_see_the_same_slider_value(page, app, context):
     finally:
         other.close()
     # A closed tab leaves the server healthy: the first tab still follows the simulation.
+    t0 = browser.readout(page, "Simulated time (s)")
+    ok, _ = browser.wait_until(lambda: browser.readout(page, "Simulated time (s)") > t0, TIMEOUT_S)
+    assert ok and app.runner.alive and app._streamer.is_alive()
+
+
+def test_killing_a_browser_leaves_the_server_healthy(page, app, tmp_path):
+    import signal
+    import subprocess
+
+    before = len(app.server.get_clients())
+    p = subprocess.Popen([browser.CHROMIUM, *browser.ARGS, "--remote-debugging-port=0",
+                          f"--user-data-dir={tmp_path / 'killed'}", app.url],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        ok, _ = browser.wait_until(lambda: len(app.server.get_clients()) > before, TIMEOUT_S)
+        assert ok, "the second browser did not connect"
+    finally:
+        os.killpg(p.pid, signal.SIGKILL)  # the whole browser, all its processes, at once
+        p.wait()
+    ok, _ = browser.wait_until(lambda: len(app.server.get_clients()) == before, TIMEOUT_S)
+    assert ok, "the killed browser's connection was not dropped"
     t0 = browser.readout(page, "Simulated time (s)")
     ok, _ = browser.wait_until(lambda: browser.readout(page, "Simulated time (s)") > t0, TIMEOUT_S)
     assert ok and app.runner.alive and app._streamer.is_alive()
