@@ -60,6 +60,8 @@ class App:
         self.frames_sent = 0  # mesh frames streamed (the measured frame rate counts these)
         self._stop = threading.Event()
         self._handles: dict[str, tuple] = {}
+        self._synced: dict[str, object] = {}  # the channel's value each handle last showed
+        self._quiet = threading.local()
         self._drag: dict[int, tuple] = {}
         self._model_serial = -1
         self._scale = {}  # colour scale per mode, grows with what was seen since the last rebuild
@@ -277,16 +279,31 @@ class App:
     def _bind(self, name: str, handle, to_value=lambda x: x, to_gui=lambda x: x) -> None:
         """Wire a GUI input to a control: validate, queue, and write back a clamped or refused value."""
         self._handles[name] = (handle, to_gui)
+        self._synced[name] = self.channel.get(name)
 
         @handle.on_update
         def _(event) -> None:
+            if getattr(self._quiet, "active", False):
+                return  # our own write (below, or _sync_controls): not a user's change
             try:
                 value = self.channel.set(name, to_value(handle.value))
             except (ControlError, ValueError, TypeError) as e:
                 self._note = str(e)
                 value = self.channel.get(name)
             if to_gui(value) != handle.value:
-                handle.value = to_gui(value)
+                self._set_quietly(handle, to_gui(value))
+
+    def _set_quietly(self, handle, value) -> None:
+        """Set a GUI value from the server without it counting as a user's change.
+
+        viser runs the handle's callbacks synchronously in this thread, so a
+        thread-local flag tells them apart.
+        """
+        self._quiet.active = True
+        try:
+            handle.value = value
+        finally:
+            self._quiet.active = False
 
     _note = ""
     _legend_text = None
@@ -408,9 +425,14 @@ class App:
         if self.cost_note.content != text:
             self.cost_note.content = text
         for name, (handle, to_gui) in self._handles.items():
+            # Only controls whose value changed since last shown: a handle a user has just moved
+            # (its callback not yet run) keeps the user's value rather than the channel's old one.
+            if values[name] == self._synced.get(name):
+                continue
+            self._synced[name] = values[name]
             want = to_gui(values[name])
             if handle.value != want:
-                handle.value = want
+                self._set_quietly(handle, want)
 
 
 def host_warning(host: str) -> str | None:

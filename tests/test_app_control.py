@@ -336,23 +336,36 @@ def test_every_choice_of_every_dropdown_applies_and_is_drawn(capsys):
     ch, r = app.channel, app.runner
     try:
         def applied(pred):
-            return wait_for(lambda: pred() and app._model_serial == r.latest().model_serial == r._model_serial, 30.0)
+            before = serial[0]
+            ok = wait_for(lambda: pred() and before < app._model_serial == r.latest().model_serial == r._model_serial,
+                          30.0)
+            serial[0] = r._model_serial
+            return ok
 
+        serial = [r._model_serial]
         for kind in ch.settings["object"].choices:
+            if kind == ch.get("object"):
+                continue  # no change, no rebuild
             ch.set("object", kind)
             assert applied(lambda: r.sim.model.collider.kind == kind), kind
             assert (app.object_node is None) == (kind == "none")
+        ch.set("pinch_mode", "two points")
+        assert applied(lambda: len(r.sim.model.pinches) == 2)
         for mode, count in zip(ch.settings["pinch_mode"].choices, (0, 1, 2)):
             ch.set("pinch_mode", mode)
             assert applied(lambda: len(r.sim.model.pinches) == count), mode
             assert len(app._pinch_nodes) == 2 * count  # a marker and a drag handle each
         for name in ch.settings["integrator"].choices:
+            if name == ch.get("integrator"):
+                continue
             ch.set("integrator", name)
             assert applied(lambda: r.sim.model.integrator == name), name
         for mode in ch.settings["colouring"].choices:
             ch.set("colouring", mode)
             assert wait_for(lambda: app._colouring_seen == mode)
         for scene in ch.settings["scene"].choices:
+            if scene == ch.get("scene"):
+                continue
             ch.set("scene", scene)
             want = load_scene(scene)
             assert applied(lambda: r.applied["scene"] == scene
@@ -460,3 +473,20 @@ def test_colouring_maps_the_range_onto_the_colour_map_ends():
     c = vertex_colors("contact / lifted", None, touching, (0, 1), 2)
     assert not np.allclose(c[0], c[1])
     assert [nice_ceiling(x) for x in (0.7, 1.0, 1.3, 2.2, 3.0, 7.0, 0.042)] == [1.0, 1.0, 2.0, 2.5, 5.0, 10.0, 0.05]
+
+
+def test_a_handle_a_user_just_moved_is_not_overwritten_by_a_stale_sync():
+    from wetcloth_app.server import App
+
+    app = App("one_pinch", SMALL, port=0, playing=False, record_button=False)
+    try:
+        slider, _ = app._handles["wetness"]
+        app._sync_controls()
+        slider._impl.value = 0.25  # the browser's new value has arrived; its callback has not run yet
+        app._sync_controls()  # the streamer syncs in between: the channel still says 0.8
+        assert slider.value == 0.25
+        app.channel.sync({"pull_height_cm": 12.0})  # a value the simulation decided is shown
+        app._sync_controls()
+        assert app._handles["pull_height_cm"][0].value == 12.0 and slider.value == 0.25
+    finally:
+        app.stop()
