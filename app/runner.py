@@ -69,7 +69,7 @@ class Frame:
     faces: np.ndarray  # (T, 3)
     uv: np.ndarray  # (N, 2) cloth coordinates of the vertices
     dp_kpa: np.ndarray  # (N,) P_o - P_pocket under each point, kPa (0 off sealed pockets)
-    gap_mm: np.ndarray  # (N,) gap between each point and the object, mm (0 with no object)
+    gap_mm: np.ndarray  # (N,) gap between each point and the object, mm (0 with no object or not shown)
     touching: np.ndarray  # (N,) bool
     pinch_positions: np.ndarray  # (P, 3) m
     summary: dict
@@ -405,7 +405,7 @@ class SimulationRunner:
         m, s = sim.model, sim.state
         x = s.x.copy()
         dp_kpa = -np.asarray(sim.pressure_difference_pa(), float) / 1000.0
-        if m.collider.kind != "none":
+        if m.collider.kind != "none" and self.applied["colouring"] == "gap height":  # only when shown
             gap_mm = np.asarray(m.collider.query(x)[0], float) * 1000.0
         else:
             gap_mm = np.zeros(len(x))
