@@ -20,6 +20,7 @@ from typing import Any, Callable
 import numpy as np
 
 from wetcloth import Simulation, SceneError, build_model, list_scenes, load_scene
+from wetcloth.scene import parse_override
 from wetcloth.solvers import SOLVERS
 
 from .control import ControlChannel, ControlError, Setting
@@ -134,8 +135,11 @@ class SimulationRunner:
         given = load_scene(self.first_scene, overrides)  # validates the command line's --set
         raw = load_scene(self.first_scene, [])
         # Keep exactly the overridden keys (as validated values) for the first scene.
-        self.base_overrides = {f"{s}.{k}": given[s][k] for s in given if s != "_dir" and isinstance(given[s], dict)
-                               for k in given[s] if given[s][k] != raw[s][k]}
+        if isinstance(overrides, dict):
+            names = [tuple(k.split(".")) for k in overrides]
+        else:
+            names = [parse_override(text)[:2] for text in overrides or []]
+        self.base_overrides = {f"{s}.{k}": given[s][k] for s, k in names}
         scenes = tuple(list_scenes())
         if self.first_scene not in scenes:
             scenes = scenes + (self.first_scene,)  # a scene given as a file path

@@ -490,3 +490,14 @@ def test_a_handle_a_user_just_moved_is_not_overwritten_by_a_stale_sync():
         assert app._handles["pull_height_cm"][0].value == 12.0 and slider.value == 0.25
     finally:
         app.stop()
+
+
+def test_command_line_overrides_win_even_at_the_schema_default():
+    # cloth.resolution = 30 is the schema's default, and still the user's explicit choice.
+    r = SimulationRunner("one_pinch", ["cloth.resolution=30", "cloth.wetness=0.6"], playing=False)
+    assert r.applied["resolution"] == 30 and r.sim.model.n == 30
+    assert r.applied["wetness"] == 0.6 and r.sim.model.wetness == 0.6
+    default = SimulationRunner("one_pinch", [], playing=False)
+    from wetcloth_app.runner import DEFAULT_RESOLUTION
+
+    assert default.sim.model.n == DEFAULT_RESOLUTION
