@@ -108,7 +108,7 @@ class App:
         # most of each frame (measured: a table receiving shadows held the browser at 1 frame/s).
         s.scene.configure_default_lights(enabled=True, cast_shadow=False)
         s.scene.configure_environment_map(hdri=None)  # image-based lighting: also most of a software frame
-        s.initial_camera.position = (0.24, -0.32, 0.24)
+        s.initial_camera.position = (0.20, -0.27, 0.19)
         s.initial_camera.look_at = (0.0, 0.0, 0.02)
         frame = self.runner.latest()
         # Each new GLB is a new material; when the browser disposes of the last one using a

@@ -100,7 +100,8 @@ def main() -> int:
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as pw:
-        ctx = browser.launch(pw, tempfile.mkdtemp(prefix="wetcloth-chromium-"))
+        size = (1400, 1000) if args.screenshot else (1280, 800)  # the picture shows more of the panel
+        ctx = browser.launch(pw, tempfile.mkdtemp(prefix="wetcloth-chromium-"), *size)
         ctx.set_default_timeout(120_000)
         try:
             if args.screenshot:
