@@ -228,7 +228,8 @@ class SimulationRunner:
     def _after_build(self) -> None:
         self._model_serial += 1
         with self._lock:
-            self._history.clear()
+            if self.sim.state.t_s == 0.0 or (self._history and self._history[-1][0] > self.sim.state.t_s):
+                self._history.clear()  # a restart; a rebuild that keeps the state keeps its curve
             self._rate.clear()
         self._anchor = (time.perf_counter(), self.sim.state.t_s)
         m = self.sim.model
