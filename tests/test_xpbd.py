@@ -55,7 +55,7 @@ def test_pocket_pressure_solves_boyle_implicitly():
     assert air.stiffness[k] > 0
     rng = np.random.default_rng(3)
     x_pred = x + 1e-4 * rng.standard_normal(x.shape) * s.free[:, None]
-    q = s._pressure(st, air, x_pred, x, h)[k]
+    q = s._pressure(st, air, x_pred, x, h, np.asarray(st.pocket_volume_m3, float))[k]
     P_o = sim.model.atmospheric_pressure_pa
     sel = air.grad_label == k
     pt, g = air.grad_point[sel], air.grad[sel]

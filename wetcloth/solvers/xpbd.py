@@ -53,6 +53,12 @@ from . import _xpbd_kernels as kernels
 from .base import Solver
 
 
+# The pockets are relabelled and measured (AirPockets.update) every AIR_EVERY substeps and whenever a
+# point touches or lifts; in between their volumes follow their gradients (exact over a plane while
+# the projected areas hold), which is all Boyle's law needs.
+AIR_EVERY = 4
+
+
 class _Family:
     """One family of springs that share no point: two strided views of the (n, n, 3) positions."""
 
@@ -117,6 +123,7 @@ class SmallStepsXPBD(Solver):
         self.iterations = max(1, int(m.iterations))
         self.last_iterations = 0
         self.last_contacts = 0
+        self._air_age = 0.0  # time since the pockets were last updated
 
     # -- constraint passes --------------------------------------------------------------
     def _spring_pass(self, x: np.ndarray, x_prev: np.ndarray, h: float, fc=None) -> None:
@@ -174,8 +181,9 @@ class SmallStepsXPBD(Solver):
         x += dx
 
     # -- pockets ----------------------------------------------------------------------------
-    def _pressure(self, state, air, x_pred: np.ndarray, x: np.ndarray, h: float) -> np.ndarray:
-        """q = P - P_o per pocket at the substep's end, Boyle's law solved implicitly (see module doc)."""
+    def _pressure(self, state, air, x_pred: np.ndarray, x: np.ndarray, h: float, V: np.ndarray) -> np.ndarray:
+        """q = P - P_o per pocket at the substep's end, Boyle's law solved implicitly (see module doc);
+        ``V`` the pockets' volumes at ``x``."""
         P_o = self.model.atmospheric_pressure_pa
         pt, lab, g = air.grad_point, air.grad_label, air.grad
         M = len(state.pocket_pressure_pa)
@@ -186,7 +194,6 @@ class SmallStepsXPBD(Solver):
         dV = np.bincount(lab, weights=(g * (x_pred[pt] - x[pt])).sum(axis=1), minlength=M)
         c = h * h * np.bincount(lab, weights=(g * g).sum(axis=1) * inv, minlength=M)
         K = np.asarray(state.pocket_air_pa_m3, float)
-        V = np.asarray(state.pocket_volume_m3, float)
         boyle = (air.stiffness > 0) & np.asarray(state.pocket_sealed)
         Vs = V + dV
         # c q^2 + (V* + c P_o) q + (P_o V* - K) = 0, the root with V* + c q > 0, written without cancellation.
@@ -232,16 +239,24 @@ class SmallStepsXPBD(Solver):
             v_old_pin = v[pin].copy()
             # Gaps, explicit forces (gravity, adhesion: bounded) and the prediction.
             self._predict(x, v, x_prev, x0, d, n, finite, gravity, drag_keep, adh_t, h, dk, f)
-            if self.contact and k > 0:
-                update_touching(state.touching, dk, m.touch_gap_m, m.lift_gap_m)
+            changed = bool(self.contact and k > 0 and update_touching(state.touching, dk, m.touch_gap_m, m.lift_gap_m))
+            self._air_age += h
             x[pin] = targets
             # Pockets: labels and air carried over at the substep's start, then the pressure
             # with Boyle's law implicit per pocket.
             f_air = None
             if air is not None:
-                air.update(state, x_prev, dk, n, h)
-                q = self._pressure(state, air, x, x_prev, h)
                 pt, lab, g = air.grad_point, air.grad_label, air.grad
+                if k % AIR_EVERY == 0 or changed:
+                    # Relabel and carry the air over (its leak over the time since the last update).
+                    air.update(state, x_prev, dk, n, self._air_age)
+                    self._air_age = 0.0
+                    pt, lab, g = air.grad_point, air.grad_label, air.grad
+                    V_ref, x_ref = np.asarray(state.pocket_volume_m3, float).copy(), x_prev.copy()
+                    V = V_ref
+                else:  # same pockets: their volumes follow the gradient from the last update
+                    V = V_ref + np.bincount(lab, weights=(g * (x_prev[pt] - x_ref[pt])).sum(axis=1), minlength=len(V_ref))
+                q = self._pressure(state, air, x, x_prev, h, V)
                 f_air = np.zeros_like(x)
                 for comp in range(3):
                     f_air[:, comp] = np.bincount(pt, weights=q[lab] * g[:, comp], minlength=N)
