@@ -110,7 +110,7 @@ def test_accuracy_quick_reference_cache_and_first_order(capsys, tmp_path):
     assert 0 <= grid[0]["height_field_error_pct"] < 100
     assert (tmp_path / "pareto.png").read_bytes()[:4] == b"\x89PNG"
     files = sorted(p.name for p in cache.iterdir())
-    assert len(files) == 3 and all(f.endswith(".npz") for f in files)  # reference, its check, the fine grid
+    assert len(files) == 4 and all(f.endswith(".npz") for f in files)  # reference, its check, coarse and fine grid
     assert "computing" in err
     rc, out, err = cli(capsys, "bench", "accuracy", "--quick", "--json", "--cache", str(cache),
                        "--integrators", "implicit")

@@ -18,8 +18,9 @@
    knob.
 3. The grid's share: each resolution against a finer grid (100 x 100) on the
    same observables and on the height field resampled (bilinearly, in cloth
-   coordinates) at the coarse grid's points, both at the reference
-   integrator's 0.5 ms step.
+   coordinates) at the coarse grid's points, all with the reference
+   integrator at its default 1 ms step (its time-step error, shown beside,
+   is a fraction of the grid's).
 
 References cost minutes, so they are cached on disk (``--cache``, default
 ``$XDG_CACHE_HOME/wetcloth`` or ``~/.cache/wetcloth``), keyed by the scene,
@@ -53,6 +54,7 @@ FULL = dict(scenes=["one_pinch", "thesis_one_pinch_400cm3"], resolutions=[20, 30
             grid_resolution=100, max_run_s=120.0)
 QUICK = dict(scenes=["one_pinch"], resolutions=[10], seconds=0.1, sample_s=0.05, ref_dt_s=5e-4, ref_cg_tolerance=1e-6,
              steps=[1 / 240, 1 / 60], grid_resolution=14, max_run_s=20.0)
+GRID_DT_S = 1e-3  # the grid comparison: the reference integrator at its default step on every grid
 OBSERVABLES = ("gap_volume_cm3", "suction_pa", "pull_force_n")
 # below these the reference's observable is taken as absent (no relative error is reported)
 OBSERVABLE_FLOORS = {"gap_volume_cm3": 0.01, "suction_pa": 1.0, "pull_force_n": 1e-4}
@@ -313,6 +315,11 @@ def run(args) -> int:
         return {"solver.integrator": REFERENCE, "cloth.resolution": n, "solver.dt_s": dt,
                 "solver.cg_tolerance": cfg["ref_cg_tolerance"]}
 
+    for name in names:  # compile and load what an integrator needs (numba kernels) before anything is timed
+        try:
+            Simulation.from_scene(cfg["scenes"][0], {"solver.integrator": name, "cloth.resolution": 6}).step()
+        except Exception:
+            pass  # its own runs below report the problem
     refs, checks, conv_rows, sweep_rows = {}, {}, [], []
     for sc in cfg["scenes"]:
         for n in cfg["resolutions"]:
@@ -353,19 +360,23 @@ def run(args) -> int:
     grid_rows = []
     nf = cfg["grid_resolution"]
     if nf:
+        grid_over = lambda n: {"solver.integrator": REFERENCE, "cloth.resolution": n, "solver.dt_s": GRID_DT_S}
         for sc in cfg["scenes"]:
-            fine = cached_run(cache, sc, ref_over(nf, 2 * h), times, out)
+            fine = cached_run(cache, sc, grid_over(nf), times, out)
             if fine["status"] != "ok":
                 out.note(f"  the {nf}x{nf} grid run of {sc} did not finish: {fine['status']} {fine['note']}")
                 continue
             for n in cfg["resolutions"]:
-                coarse = checks[sc, n]
-                row = {"table": "grid", "scene": sc, "n": n, "fine_n": nf, "dt_s": 2 * h,
+                coarse = cached_run(cache, sc, grid_over(n), times, out)
+                row = {"table": "grid", "scene": sc, "n": n, "fine_n": nf, "dt_s": GRID_DT_S,
                        "height_field_error_pct": height_field_error_pct(coarse, fine),
                        **{f"{k}_error_pct": v for k, v in observable_errors_pct(coarse["obs"], fine["obs"]).items()}}
                 d = [r for r in sweep_rows if r["scene"] == sc and r["n"] == n and r["is_default"]
                      and r["default_settings"] and r["status"] == "ok"]
                 row["default_integrator_position_error_pct"] = d[0]["position_error_pct"] if d else None
+                e = [r for r in sweep_rows if r["scene"] == sc and r["n"] == n and r["integrator"] == REFERENCE
+                     and r["status"] == "ok" and abs(r["dt_s"] - GRID_DT_S) < 1e-12]
+                row["reference_integrator_position_error_pct"] = e[0]["position_error_pct"] if e else None
                 grid_rows.append(row)
                 out.row(row)
     _tables(out, cfg, conv_rows, sweep_rows, grid_rows)
@@ -417,12 +428,14 @@ def _tables(out, cfg, conv_rows, sweep_rows, grid_rows) -> None:
     out.table("Cheapest settings whose position error stays under 1% of the cloth size", header, body)
     if grid_rows:
         header = ["scene", "points", f"vs {grid_rows[0]['fine_n'] ** 2} points: height field (% of size)",
-                  "gap volume (%)", "suction (%)", "pull force (%)", "default integrator's time-step error here (%)"]
+                  "gap volume (%)", "suction (%)", "pull force (%)",
+                  f"time-step error of {REFERENCE} at {GRID_DT_S * 1e3:g} ms here (position, %)",
+                  "time-step error of the default integrator here (position, %)"]
         body = [[g["scene"], g["n"] ** 2, g["height_field_error_pct"], g["gap_volume_cm3_error_pct"],
-                 g["suction_pa_error_pct"], g["pull_force_n_error_pct"], g["default_integrator_position_error_pct"]]
-                for g in grid_rows]
+                 g["suction_pa_error_pct"], g["pull_force_n_error_pct"], g["reference_integrator_position_error_pct"],
+                 g["default_integrator_position_error_pct"]] for g in grid_rows]
         out.table(f"The grid's share: each resolution against {grid_rows[0]['fine_n']} x {grid_rows[0]['fine_n']} "
-                  f"({REFERENCE} at {grid_rows[0]['dt_s'] * 1e3:g} ms for both)", header, body)
+                  f"({REFERENCE} at {grid_rows[0]['dt_s'] * 1e3:g} ms on every grid)", header, body)
 
 
 def _plot(rows, conv_rows, path) -> None:

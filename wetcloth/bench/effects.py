@@ -6,7 +6,8 @@ wherever a ``wetcloth`` module holds them, so whichever integrator runs, its
 calls are counted. A wrapped call made inside another wrapped call is
 counted with the outer one (friction inside contact), so the pieces add up
 to no more than the step. What is left of a step is the integrator's own
-work (its linear algebra, bookkeeping).
+work (its linear algebra, bookkeeping, and any effect it computes in its own
+kernels, such as xpbd's spring and contact projections).
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ PIECES = {
     "bending": ["wetcloth.forces.bending:add_bending"],
     "drag": ["wetcloth.forces.drag:add_drag"],
     "adhesion": ["wetcloth.forces.adhesion:add_adhesion"],
+    "grip (the fingertip's springs)": ["wetcloth.forces.grip:Grip.add_forces", "wetcloth.forces.grip:Grip.forces",
+                                       "wetcloth.forces.grip:Grip.per_pinch_n"],
     "air pockets: update": ["wetcloth.forces.pressure:AirPockets.update"],
     "air pockets: forces": ["wetcloth.forces.pressure:AirPockets.add_forces"],
     "contact + friction": ["wetcloth.forces.contact:resolve_contact", "wetcloth.forces.contact:apply_friction",
@@ -30,7 +33,7 @@ PIECES = {
 COLLIDER_QUERY = "contact query (collider)"
 # the effect each piece needs to be active in the model (Model.effects)
 NEEDS = {"gravity": "gravity", "springs (+damping)": "springs", "bending": "bending", "drag": "drag",
-         "adhesion": "adhesion", "air pockets: update": "air", "air pockets: forces": "air",
+         "adhesion": "adhesion", "grip (the fingertip's springs)": "grip", "air pockets: update": "air", "air pockets: forces": "air",
          "contact + friction": "contact", COLLIDER_QUERY: "contact"}
 
 

@@ -196,6 +196,8 @@ def run(args) -> int:
     rows = []
     with tempfile.TemporaryDirectory(prefix="wetcloth-peer-") as workdir:
         for name in names:
+            # compile and load what the integrator needs (numba kernels) before it is timed
+            Simulation.from_scene(args.scene, {"solver.integrator": name, "cloth.resolution": 6}).step()
             for dt in steps:
                 try:
                     row = compare(args.scene, args.resolution, dt, seconds, args.rounds, name, workdir)
