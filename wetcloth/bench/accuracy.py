@@ -239,9 +239,8 @@ def settings_for(name: str, steps: list[float]) -> list[dict]:
     """The settings an integrator is measured at (each a dict of scene overrides; {} = its defaults).
 
     * one that substeps to its stable step (a ``substeps`` method: ``symplectic``): its defaults only;
-    * one with a ``solver.substeps`` knob: its default step, the substeps from a tenth to four times
-      the default, the step halved and doubled, and more ``solver.iterations`` at the default and
-      half the substeps;
+    * one with a ``solver.substeps`` knob: its default step with a tenth to twice the default
+      substeps, the step halved and doubled, and two and four times its ``solver.iterations``;
     * otherwise the steps in ``steps`` (and its default step), times the ``solver.iterations`` levels
       (half, default, double) where it has that knob.
     """
@@ -255,12 +254,11 @@ def settings_for(name: str, steps: list[float]) -> list[dict]:
     out = []
     if "solver.substeps" in d:
         sub = d["solver.substeps"]
-        out += [{"solver.substeps": s} for s in _levels(sub, (0.1, 0.2, 0.5, 1, 2, 4))]
+        out += [{"solver.substeps": s} for s in _levels(sub, (0.1, 0.25, 0.5, 1, 2))]
         out += [{"solver.dt_s": f * dt} for f in (0.5, 2.0) if f * dt <= SCHEMA["solver"]["dt_s"].hi]
         if "solver.iterations" in d:
             its = d["solver.iterations"]
-            out += [{"solver.substeps": s, "solver.iterations": i} for s in _levels(sub, (0.5, 1))
-                    for i in _levels(its, (2, 4))]
+            out += [{"solver.iterations": i} for i in _levels(its, (2, 4))]
         return out
     dts = sorted(set(list(steps) + [dt]))
     if "solver.iterations" in d:
