@@ -92,10 +92,11 @@ def test_extremes_quick_every_corner_finite(capsys):
 def test_accuracy_quick_reference_cache_and_first_order(capsys, tmp_path):
     """`bench accuracy --quick` on a tiny configuration: a convergence row, an error row per integrator
     setting, a grid row; the implicit integrator's error shrinks with its step (backward Euler is first
-    order: 1/240 s beats 1/60 s); the references are cached, so a second run computes none."""
+    order: 1/240 s beats 1/60 s); the references are cached, so a second run computes none; `--from`
+    draws the same tables again from the saved lines without running anything."""
     cache = tmp_path / "cache"
     rc, out, err = cli(capsys, "bench", "accuracy", "--quick", "--json", "--cache", str(cache),
-                       "--integrators", "implicit", "--plot", str(tmp_path / "pareto.png"))
+                       "--integrators", "implicit", "--out", str(tmp_path / "run"))
     assert rc == 0, err
     rows = json_lines(out)
     conv = [r for r in rows if r["table"] == "convergence"]
@@ -108,7 +109,11 @@ def test_accuracy_quick_reference_cache_and_first_order(capsys, tmp_path):
         assert math.isfinite(r["s_per_sim_s"]) and r["s_per_sim_s"] > 0
         assert 0 <= r["position_error_pct"] < 100
     assert 0 <= grid[0]["height_field_error_pct"] < 100
-    assert (tmp_path / "pareto.png").read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "run" / "accuracy.png").read_bytes()[:4] == b"\x89PNG"
+    rc, _, err = cli(capsys, "bench", "accuracy", "--from", str(tmp_path / "run" / "accuracy.jsonl"),
+                     "--out", str(tmp_path / "again"))
+    assert rc == 0 and "computing" not in err
+    assert (tmp_path / "again" / "accuracy.md").read_text() == (tmp_path / "run" / "accuracy.md").read_text()
     files = sorted(p.name for p in cache.iterdir())
     assert len(files) == 4 and all(f.endswith(".npz") for f in files)  # reference, its check, coarse and fine grid
     assert "computing" in err

@@ -59,6 +59,8 @@ def add_parser(sub) -> None:
     a.add_argument("--cache", metavar="DIR", help="cache for the references (default ~/.cache/wetcloth)")
     a.add_argument("--max-run-s", type=float, default=None,
                    help="skip a run whose estimated wall time passes this (default 120 s)")
+    a.add_argument("--from", dest="from_jsonl", nargs="+", metavar="JSONL",
+                   help="run nothing: draw the tables and plot again from saved --json/--out lines (several merge)")
     a.set_defaults(func=_lazy("accuracy"))
 
     e = bs.add_parser("extremes", help="every corner of the parameter box: finite, stretch, penetration, Boyle")

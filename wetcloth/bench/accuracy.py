@@ -279,8 +279,39 @@ def label(run: dict) -> str:
     return s
 
 
+def redraw(args, cfg: dict) -> int:
+    """Tables and plot again from saved JSON lines (``--from``), e.g. of runs split by scene; nothing is run."""
+    rows = []
+    for path in args.from_jsonl:
+        try:
+            with open(path) as f:
+                rows += [json.loads(line) for line in f if line.strip()]
+        except (OSError, ValueError) as e:
+            raise BenchError(f"--from {path}: cannot read JSON lines ({e})") from None
+    for r in rows:
+        if r.get("table") == "config":
+            cfg.update({k: v for k, v in r.items() if k != "table"})
+    pick = lambda t: [r for r in rows if r.get("table") == t]
+    sweep = pick("accuracy")
+    if not sweep:
+        raise BenchError("--from: no accuracy rows in " + ", ".join(args.from_jsonl))
+    cfg["scenes"] = list(dict.fromkeys(r["scene"] for r in sweep))
+    cfg["resolutions"] = sorted({r["n"] for r in sweep})
+    out = Output("accuracy", args.json, args.out, args.plot)
+    for r in rows:
+        out.row(r)
+    _tables(out, cfg, pick("convergence"), sweep, pick("grid"))
+    if out.plot_path is not None:
+        _plot(sweep, pick("convergence"), out.plot_path)
+        out.note(f"plot: {out.plot_path}")
+    out.finish()
+    return 0
+
+
 def run(args) -> int:
     cfg = dict(QUICK if args.quick else FULL)
+    if getattr(args, "from_jsonl", None):
+        return redraw(args, cfg)
     if args.scenes:
         cfg["scenes"] = list(args.scenes)
     if args.resolutions:
@@ -318,6 +349,7 @@ def run(args) -> int:
             Simulation.from_scene(cfg["scenes"][0], {"solver.integrator": name, "cloth.resolution": 6}).step()
         except Exception:
             pass  # its own runs below report the problem
+    out.row({"table": "config", **{k: cfg[k] for k in ("seconds", "sample_s", "ref_dt_s", "ref_cg_tolerance")}})
     refs, checks, conv_rows, sweep_rows = {}, {}, [], []
     for sc in cfg["scenes"]:
         for n in cfg["resolutions"]:
@@ -429,9 +461,10 @@ def _tables(out, cfg, conv_rows, sweep_rows, grid_rows) -> None:
                   "gap volume (%)", "suction (%)", "pull force (%)",
                   f"time-step error of {REFERENCE} at {GRID_DT_S * 1e3:g} ms here (position, %)",
                   "time-step error of the default integrator here (position, %)"]
-        body = [[g["scene"], g["n"] ** 2, g["height_field_error_pct"], g["gap_volume_cm3_error_pct"],
-                 g["suction_pa_error_pct"], g["pull_force_n_error_pct"], g["reference_integrator_position_error_pct"],
-                 g["default_integrator_position_error_pct"]] for g in grid_rows]
+        body = [[g["scene"], g["n"] ** 2, g["height_field_error_pct"], g.get("gap_volume_cm3_error_pct"),
+                 g.get("suction_pa_error_pct"), g.get("pull_force_n_error_pct"),
+                 g.get("reference_integrator_position_error_pct"), g.get("default_integrator_position_error_pct")]
+                for g in grid_rows]
         out.table(f"The grid's share: each resolution against {grid_rows[0]['fine_n']} x {grid_rows[0]['fine_n']} "
                   f"({REFERENCE} at {grid_rows[0]['dt_s'] * 1e3:g} ms on every grid)", header, body)
 
