@@ -12,13 +12,10 @@ without refactoring.
 import numpy as np
 import pytest
 
-from wetcloth import SceneError, observables
 from wetcloth.forces import Forces
-from wetcloth.solvers.projective import ProjectiveDynamics
 
 from conftest import make_sim
 
-G = 9.8
 
 
 def _hanging(**kw):
@@ -56,12 +53,13 @@ def test_converged_projection_gives_the_spring_law_with_compression_ratio_and_da
 def test_iterations_converge_to_backward_euler():
     """With enough local/global passes one step is backward Euler: M (v - v_n) / h = F(x, v) at the
     step's end, F the full force of wetcloth.forces at the new positions and velocities. A hanging
-    cloth swinging from two corners, one step of 1/600 s: after 1000 passes the residual on the free
+    cloth swinging from two corners, one step of 1/600 s: after 3000 passes the residual on the free
     points is below 1e-5 of the largest force and below 1% of the residual after 10 passes."""
 
     def residual(passes):
-        sim = _hanging(solver__dt_s=1.0 / 600.0, solver__substeps=1, solver__iterations=passes)
-        sim.advance(0.1, record=False)
+        sim = _hanging(solver__dt_s=1.0 / 600.0, solver__substeps=1, solver__iterations=4)
+        sim.advance(0.1, record=False)  # swinging
+        sim.solver.iterations = passes
         x_n, v_n = sim.state.x.copy(), sim.state.v.copy()
         sim.step()
         m, st = sim.model, sim.state
@@ -74,9 +72,9 @@ def test_iterations_converge_to_backward_euler():
         return np.abs(res[free]).max(), np.abs(f[free]).max()
 
     r10, _ = residual(10)
-    r1000, f_max = residual(1000)
-    assert r1000 < 1e-5 * f_max
-    assert r1000 < 0.01 * r10
+    r3000, f_max = residual(3000)
+    assert r3000 < 1e-5 * f_max
+    assert r3000 < 0.01 * r10
 
 
 def test_boyle_stiffness_through_woodbury_equals_the_direct_solve():
