@@ -345,6 +345,8 @@ class App:
             self._sync_controls()
         if f is None or (f.serial == self._last_serial and not self._dirty()):
             return
+        if not self.server.get_clients() and f.model_serial == self._model_serial:
+            return  # nobody watching: no frames (a tab that connects gets the next one)
         new_frame = f.serial != self._last_serial
         self._last_serial = f.serial
         model_changed = f.model_serial != self._model_serial

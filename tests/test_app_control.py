@@ -360,9 +360,10 @@ def test_every_choice_of_every_dropdown_applies_and_is_drawn(capsys):
                 continue
             ch.set("integrator", name)
             assert applied(lambda: r.sim.model.integrator == name), name
-        for mode in ch.settings["colouring"].choices:
+        for mode, word in zip(ch.settings["colouring"].choices, ("Pressure", "Gap", "touching", "No colouring")):
             ch.set("colouring", mode)
-            assert wait_for(lambda: app._colouring_seen == mode)
+            assert app._cloth_glb(r.latest())[:4] == b"glTF"  # what the streamer sends a tab
+            assert word in app._legend_text
         for scene in ch.settings["scene"].choices:
             if scene == ch.get("scene"):
                 continue
