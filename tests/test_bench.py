@@ -110,9 +110,9 @@ def test_accuracy_quick_reference_cache_and_first_order(capsys, tmp_path):
         assert 0 <= r["position_error_pct"] < 100
     assert 0 <= grid[0]["height_field_error_pct"] < 100
     assert (tmp_path / "run" / "accuracy.png").read_bytes()[:4] == b"\x89PNG"
-    rc, _, err = cli(capsys, "bench", "accuracy", "--from", str(tmp_path / "run" / "accuracy.jsonl"),
-                     "--out", str(tmp_path / "again"))
-    assert rc == 0 and "computing" not in err
+    rc, _, err2 = cli(capsys, "bench", "accuracy", "--from", str(tmp_path / "run" / "accuracy.jsonl"),
+                      "--out", str(tmp_path / "again"))
+    assert rc == 0 and "computing" not in err2
     assert (tmp_path / "again" / "accuracy.md").read_text() == (tmp_path / "run" / "accuracy.md").read_text()
     files = sorted(p.name for p in cache.iterdir())
     assert len(files) == 4 and all(f.endswith(".npz") for f in files)  # reference, its check, coarse and fine grid
