@@ -95,7 +95,9 @@ def test_run_prints_a_json_summary_as_the_last_line(capsys):
     assert summary["dt_s"] > 0
     assert abs(summary["t_s"] - 0.05) <= summary["dt_s"] + 1e-12
     assert summary["steps"] == round(summary["t_s"] / summary["dt_s"])
-    assert summary["integrator"] in ("implicit", "symplectic")
+    from wetcloth.solvers import SOLVERS
+
+    assert summary["integrator"] in SOLVERS
     assert summary["min_height_m"] <= summary["max_height_m"]
     assert summary["wall_s"] >= 0
     assert all(v is None or not isinstance(v, float) or math.isfinite(v) for v in summary.values())
@@ -159,7 +161,8 @@ def test_run_out_into_an_existing_folder_overwrites(capsys, tmp_path):
                            "--out", str(tmp_path))
         assert rc == 0, err
     assert sorted(os.listdir(tmp_path)) == ["final.obj", "summary.json", "timeseries.csv"]
-    assert abs(json.loads((tmp_path / "summary.json").read_text())["t_s"] - 0.02) < 0.002
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert abs(summary["t_s"] - 0.02) <= summary["dt_s"]  # the second run's, to within a step
 
 
 # --- user mistakes -----------------------------------------------------------------------------------

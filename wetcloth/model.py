@@ -231,7 +231,7 @@ def build_model(scene: dict) -> Model:
         pinches.append(Pinch((u, v), idx, up.copy(), start_h, grip, grip_k))
     boundary = cloth.boundary_mask(n)
     if pull["hold_edge"]:
-        if (pinned & boundary).any():
+        if (held & boundary).any():
             raise SceneError("pull.hold_edge = true: a pinch grabs the free edge too; move it inwards")
         pinned |= boundary
 

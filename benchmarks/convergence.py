@@ -1,0 +1,95 @@
+"""Convergence of the default scene and the thesis's 400 cm3 case against the grid and the step.
+
+    python benchmarks/convergence.py                      # resolutions 20..50, then steps at 30
+    python benchmarks/convergence.py --resolutions 20 30 --steps 1 0.5 --integrators implicit
+    python benchmarks/convergence.py --json               # one JSON object per line
+
+Each run is ``wetcloth run SCENE --seconds 1.5`` with one override changed; the table gives the
+lifted area, gap volume, pull force, sealed pockets and pocket pressure at 1.5 s, and the change
+against the row before. Runs go to worker processes (``--workers``, default the number of cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+SCENES = ("one_pinch", "thesis_one_pinch_400cm3")
+FIELDS = ("lifted_area_cm2", "gap_volume_cm3", "pull_force_n")
+
+
+def run(job: tuple[str, dict, float]) -> dict:
+    from wetcloth import Simulation
+
+    scene, overrides, seconds = job
+    sim = Simulation.from_scene(scene, overrides)
+    t0 = time.perf_counter()
+    sim.advance(seconds, record=False)
+    s = sim.summary()
+    return {"scene": scene, **{k.split(".")[-1]: v for k, v in overrides.items()}, "integrator": sim.model.integrator,
+            "dt_s": sim.model.dt_s, **{k: s[k] for k in FIELDS},
+            "sealed_pockets": s["sealed_pockets"], "pocket_pressure_pa": s["pocket_pressure_pa"],
+            "max_stretch_pct": s["max_stretch_pct"], "finite": s["finite"], "wall_s": time.perf_counter() - t0}
+
+
+def change_pct(a: dict, b: dict) -> str:
+    out = []
+    for k in FIELDS:
+        x, y = a[k], b[k]
+        out.append(f"{100 * (y - x) / max(abs(x), 1e-12):+.1f}%" if x is not None and y is not None else "-")
+    return " / ".join(out)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--resolutions", type=int, nargs="*", default=[20, 30, 40, 50])
+    ap.add_argument("--steps", type=float, nargs="*", default=[1.0, 0.5, 0.25],
+                    help="step sizes as fractions of each integrator's default, at --step-resolution")
+    ap.add_argument("--step-resolution", type=int, default=30)
+    ap.add_argument("--integrators", nargs="*", default=None, help="default: the scene's default integrator")
+    ap.add_argument("--scenes", nargs="*", default=list(SCENES))
+    ap.add_argument("--seconds", type=float, default=1.5)
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+
+    from wetcloth.model import DEFAULT_DT_S
+    from wetcloth.scene import SCHEMA
+
+    integrators = a.integrators or [SCHEMA["solver"]["integrator"].default]
+    jobs, groups = [], []
+    for scene in a.scenes:
+        for integ in integrators:
+            g = [(scene, {"solver.integrator": integ, "cloth.resolution": n}, a.seconds) for n in a.resolutions]
+            groups.append(("resolution", scene, integ, len(jobs), len(g)))
+            jobs += g
+    for integ in integrators:
+        g = [("one_pinch", {"solver.integrator": integ, "cloth.resolution": a.step_resolution,
+                            "solver.dt_s": DEFAULT_DT_S[integ] * f}, a.seconds) for f in a.steps]
+        groups.append(("step", "one_pinch", integ, len(jobs), len(g)))
+        jobs += g
+    with ProcessPoolExecutor(max(1, a.workers)) as ex:
+        results = list(ex.map(run, jobs))
+    if a.json:
+        for r in results:
+            print(json.dumps(r))
+        return 0
+    for kind, scene, integ, start, count in groups:
+        rows = results[start:start + count]
+        print(f"\n{scene}, {integ}, {a.seconds:g} s, against the {kind}")
+        print("| resolution | step (ms) | lifted area (cm2) | gap volume (cm3) | pull force (N) | sealed pockets "
+              "| pocket pressure (kPa) | change (area / volume / force) |")
+        print("|---|---|---|---|---|---|---|---|")
+        for i, r in enumerate(rows):
+            ch = change_pct(rows[i - 1], r) if i else ""
+            print(f"| {r['resolution']} | {1e3 * r['dt_s']:.3g} | {r['lifted_area_cm2']:.1f} | {r['gap_volume_cm3']:.1f} | "
+                  f"{r['pull_force_n']:.2f} | {r['sealed_pockets']} | {r['pocket_pressure_pa'] / 1e3:.2f} | {ch} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
