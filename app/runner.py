@@ -36,11 +36,19 @@ MAX_LAG_S = 0.1  # behind real time by more than this: run in slow motion rather
 # The resolutions offered; the app starts at DEFAULT_RESOLUTION unless the scene
 # or --set cloth.resolution says otherwise (measured, see README "App").
 RESOLUTIONS = (10, 12, 16, 20, 25, 30, 40, 50)
+# The largest resolution at which the default integrator (xpbd) held real time headless on the
+# 2-core development machine: 0.95 s per simulated s at 20, 1.15 at 25 (README, "App").
 DEFAULT_RESOLUTION = 20
 # Wall seconds per simulated second of the default scene, per integrator and resolution,
 # measured with `python -m wetcloth_app.measure_cost` on the 2-core development machine
-# (shared with other work while measured): shown beside the resolution choice.
-MEASURED_COST_S_PER_S: dict[str, dict[int, float]] = {}
+# (mean of two runs, 01:34 and 01:43 UTC, the machine shared with other work at a load of
+# 4 to 12): shown beside the resolution choice.
+MEASURED_COST_S_PER_S: dict[str, dict[int, float]] = {
+    "xpbd": {10: 0.70, 12: 0.89, 16: 0.94, 20: 0.95, 25: 1.15, 30: 1.42, 40: 1.96, 50: 2.33},
+    "projective": {10: 1.36, 12: 1.44, 16: 1.67, 20: 2.27, 25: 2.74, 30: 3.62, 40: 4.39, 50: 9.74},
+    "implicit": {10: 5.4, 12: 4.7, 16: 9.5, 20: 17.1},
+    "symplectic": {10: 24.9, 12: 31.5, 16: 50.7, 20: 72.0},
+}
 
 
 def settings(scenes: tuple[str, ...], integrators: tuple[str, ...]) -> dict[str, Setting]:
