@@ -37,7 +37,8 @@ MAX_LAG_S = 0.1  # behind real time by more than this: run in slow motion rather
 # or --set cloth.resolution says otherwise (measured, see README "App").
 RESOLUTIONS = (10, 12, 16, 20, 25, 30, 40, 50)
 # The largest resolution at which the default integrator (xpbd) held real time headless on the
-# 2-core development machine: 0.95 s per simulated s at 20, 1.15 at 25 (README, "App").
+# 2-core development machine: 0.98 s per simulated s at 20, 1.20 at 25, means of three runs
+# (README, "App").
 DEFAULT_RESOLUTION = 20
 # Wall seconds per simulated second of the default scene, per integrator and resolution,
 # measured with `python -m wetcloth_app.measure_cost` on the 2-core development machine
