@@ -22,8 +22,9 @@ if AVAILABLE:
     _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
     @_jit
-    def spring_sweep(x, x_prev, inv_mass, si, sj, rest, k, c, ratio, h, fc, collect):
-        """One Gauss-Seidel sweep over the springs in the given order (see SmallStepsXPBD._spring_pass)."""
+    def spring_sweep(x, x_prev, inv_mass, si, sj, rest, k, c, ratio, h, lam, fc, collect):
+        """One Gauss-Seidel sweep over the springs in the given order (see SmallStepsXPBD._spring_pass);
+        ``lam`` the springs' multipliers accumulated over the substep's passes."""
         for s in range(si.shape[0]):
             i = si[s]
             j = sj[s]
@@ -36,6 +37,7 @@ if AVAILABLE:
             C = length - rest[s]
             ks = k[s] if C > 0.0 else ratio * k[s]
             if ks <= 0.0:
+                lam[s] = 0.0
                 continue
             inv_l = 1.0 / max(length, 1e-15)
             u0 = d0 * inv_l
@@ -46,7 +48,8 @@ if AVAILABLE:
             rate = ((x[j, 0] - x_prev[j, 0] - x[i, 0] + x_prev[i, 0]) * u0
                     + (x[j, 1] - x_prev[j, 1] - x[i, 1] + x_prev[i, 1]) * u1
                     + (x[j, 2] - x_prev[j, 2] - x[i, 2] + x_prev[i, 2]) * u2)
-            dlam = -(C + gamma * rate) / ((1.0 + gamma) * (wi + wj) + alpha + 1e-300)
+            dlam = -(C + alpha * lam[s] + gamma * rate) / ((1.0 + gamma) * (wi + wj) + alpha + 1e-300)
+            lam[s] += dlam
             c0 = dlam * u0
             c1 = dlam * u1
             c2 = dlam * u2
@@ -65,7 +68,7 @@ if AVAILABLE:
                 fc[j, 2] += c2
 
     @_jit
-    def bending_sweep(x, inv_mass, st, st_w, kb, h, fc, collect):
+    def bending_sweep(x, inv_mass, st, st_w, kb, h, lam, fc, collect):
         """The bending stencils projected together (Jacobi), as SmallStepsXPBD._bending_pass."""
         alpha = 1.0 / (kb * h * h)
         dx = np.zeros_like(x)
@@ -75,14 +78,15 @@ if AVAILABLE:
             cc = st[s, 2]
             den = 6.0 * st_w[s] + alpha
             for q in range(3):
-                lam = -(x[a, q] - 2.0 * x[b, q] + x[cc, q]) / den
-                dx[a, q] += inv_mass[a] * lam
-                dx[b, q] -= 2.0 * inv_mass[b] * lam
-                dx[cc, q] += inv_mass[cc] * lam
+                dl = -(x[a, q] - 2.0 * x[b, q] + x[cc, q] + alpha * lam[s, q]) / den
+                lam[s, q] += dl
+                dx[a, q] += inv_mass[a] * dl
+                dx[b, q] -= 2.0 * inv_mass[b] * dl
+                dx[cc, q] += inv_mass[cc] * dl
                 if collect:
-                    fc[a, q] += lam
-                    fc[b, q] -= 2.0 * lam
-                    fc[cc, q] += lam
+                    fc[a, q] += dl
+                    fc[b, q] -= 2.0 * dl
+                    fc[cc, q] += dl
         for p in range(x.shape[0]):
             for q in range(3):
                 x[p, q] += dx[p, q]

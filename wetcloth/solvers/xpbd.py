@@ -110,6 +110,13 @@ class SmallStepsXPBD(Solver):
         self.sweep = tuple(np.ascontiguousarray(np.concatenate(a)) for a in zip(*[
             (I[f.sl_i].ravel(), I[f.sl_j].ravel(), f.rest.ravel(), f.k.ravel(), f.c.ravel()) for f in self.families]))
         self.compiled = kernels.AVAILABLE
+        # XPBD's multipliers, accumulated over a substep's passes (zeroed at each substep): the
+        # compliance term alpha * lambda makes repeated passes converge to the compliant spring,
+        # not to a rigid rod.
+        self.lam_flat = np.zeros(len(self.sweep[0]))
+        sizes = [f.rest.size for f in self.families]
+        offs = np.concatenate([[0], np.cumsum(sizes)])
+        self.lam_fam = [self.lam_flat[offs[q]:offs[q + 1]].reshape(f.rest.shape) for q, f in enumerate(self.families)]
         self._dummy = np.zeros((1, 3))
         # Bending: stencils (a, b, c) along rows and columns, stiffness B / h_s^2 each.
         self.bending = m.has("bending")
@@ -118,6 +125,7 @@ class SmallStepsXPBD(Solver):
             self.st = st
             self.kb = float(m.bending[st[0, 0], st[0, 2]])  # B / h_s^2: the product of a stencil's two ends
             self.st_w = inv[st[:, 0]] + 4.0 * inv[st[:, 1]] + inv[st[:, 2]]
+            self.lam_bend = np.zeros((len(st), 3))
         self.g_norm = float(np.linalg.norm(m.gravity_m_s2))
         self.substeps = max(1, int(m.substeps))
         self.iterations = max(1, int(m.iterations))
@@ -130,7 +138,7 @@ class SmallStepsXPBD(Solver):
         """One Gauss-Seidel sweep over the springs; ``fc`` (N, 3) collects corrections times h^2 / force."""
         if self.compiled:
             si, sj, rest, k, c = self.sweep
-            kernels.spring_sweep(x, x_prev, self.inv_mass, si, sj, rest, k, c, self.ratio, h,
+            kernels.spring_sweep(x, x_prev, self.inv_mass, si, sj, rest, k, c, self.ratio, h, self.lam_flat,
                                  self._dummy if fc is None else fc, fc is not None)
             return
         X = x.reshape(self.n, self.n, 3)
@@ -138,7 +146,7 @@ class SmallStepsXPBD(Solver):
         Xp = x_prev.reshape(self.n, self.n, 3)
         W = self.W
         ratio = self.ratio
-        for f in self.families:
+        for f, lam in zip(self.families, self.lam_fam):
             xi, xj = X[f.sl_i], X[f.sl_j]
             wi, wj = W[f.sl_i], W[f.sl_j]
             d = xj - xi
@@ -151,7 +159,8 @@ class SmallStepsXPBD(Solver):
             gamma = np.where(active, f.c / (np.where(active, k, 1.0) * h), 0.0)
             rate = ((xj - Xp[f.sl_j] - xi + Xp[f.sl_i]) * u).sum(axis=-1, keepdims=True)
             wsum = wi + wj
-            dlam = np.where(active, -(C + gamma * rate) / ((1.0 + gamma) * wsum + alpha + 1e-300), 0.0)
+            dlam = np.where(active, -(C + alpha * lam + gamma * rate) / ((1.0 + gamma) * wsum + alpha + 1e-300), 0.0)
+            lam[...] = np.where(active, lam + dlam, 0.0)
             corr = dlam * u
             xi -= wi * corr
             xj += wj * corr
@@ -162,14 +171,15 @@ class SmallStepsXPBD(Solver):
     def _bending_pass(self, x: np.ndarray, h: float, fc=None) -> None:
         st = self.st
         if self.compiled:
-            kernels.bending_sweep(x, self.inv_mass, st, self.st_w, self.kb, h, self._dummy if fc is None else fc,
-                                  fc is not None)
+            kernels.bending_sweep(x, self.inv_mass, st, self.st_w, self.kb, h, self.lam_bend,
+                                  self._dummy if fc is None else fc, fc is not None)
             return
         a, b, c = st[:, 0], st[:, 1], st[:, 2]
         C = x[a] - 2.0 * x[b] + x[c]
         alpha = 1.0 / (self.kb * h * h)
         # Jacobi over overlapping stencils: each point is in up to six; the factor keeps it stable when stiff.
-        lam = -C / (6.0 * self.st_w + alpha)[:, None]
+        lam = -(C + alpha * self.lam_bend) / (6.0 * self.st_w + alpha)[:, None]
+        self.lam_bend += lam
         inv = self.inv_mass
         dx = np.zeros_like(x)
         for idx, coef in ((a, 1.0), (b, -2.0), (c, 1.0)):
@@ -271,15 +281,22 @@ class SmallStepsXPBD(Solver):
                 x += step
             # Constraints (the last substep also collects their forces on the pinched points).
             fc = np.zeros_like(x) if (len(pin) and k == n_sub - 1) else None
+            self.lam_flat[:] = 0.0
+            if self.bending:
+                self.lam_bend[:] = 0.0
             for it in range(self.iterations):
                 self._spring_pass(x, x_prev, h, fc)
                 if self.bending:
                     self._bending_pass(x, h, fc)
-                if grip is not None:
+                if grip is not None:  # zero-length compliant constraints, their multipliers accumulated
                     gp = grip.points
-                    w = self.inv_mass[gp]
-                    share = (w / (w + 1.0 / (grip.k * h * h)))[:, None]
-                    x[gp] += share * (grip.targets(state.pinch_height_m) - x[gp])
+                    w = self.inv_mass[gp][:, None]
+                    alpha = (1.0 / (grip.k * h * h))[:, None]
+                    if it == 0:
+                        lam_grip = np.zeros((len(gp), 3))
+                    dl = -(x[gp] - grip.targets(state.pinch_height_m) + alpha * lam_grip) / (w + alpha)
+                    lam_grip += dl
+                    x[gp] += w * dl
             # Contact, friction, velocities.
             hits = self._contact(x, x_prev, v, cand, c_d, c_n, c_x0, clamp, h)
             self.last_contacts = max(self.last_contacts, hits)
