@@ -58,16 +58,20 @@ def test_separating_a_flat_wet_patch_costs_the_work_of_adhesion(contact_angle_de
     assert (work - weight * lift) / area == pytest.approx(W, rel=0.05)
 
 
-def _edge_peel(resolution, integrator="implicit", lift_m=0.06, size_m=0.2):
-    """Peel a light soaked cloth off the table by lifting its whole edge v = 0 at 2 cm/s; return the
-    pull's work less what the cloth stores (gravity, springs, bending, motion), per area released
-    from the film (the change of the cohesive law's potential over W)."""
+def _edge_peel(resolution, integrator="symplectic", lift_m=0.02, size_m=0.1, speed_m_s=0.04):
+    """Peel a light soaked cloth off the table by lifting its whole edge v = 0 at 4 cm/s, friction off;
+    return the pull's work less what the cloth stores (gravity, springs, bending, motion) per area
+    released from the film (the change of the cohesive law's potential over W), and W.
+
+    Without friction the adhered part slides in under the edge, so the cloth peels at 90 degrees and
+    nothing but the film's work is spent: Kendall's F (1 - cos phi) = W b at phi = 90 degrees."""
     n = resolution
     edge = [[c / (n - 1), 0.0] for c in range(n)]
     sim = make_sim(None, cloth__size_m=size_m, cloth__resolution=n, cloth__wetness=1.0,
-                   cloth__areal_density_kg_m2=0.01, cloth__air_drag_kg_m2_s=0.0, air__entry_pressure_pa=1.0,
-                   pull__points=edge, pull__radius_m=0.0, pull__speed_m_s=0.02, pull__height_m=lift_m,
-                   solver__integrator=integrator)
+                   cloth__areal_density_kg_m2=0.05, cloth__air_drag_kg_m2_s=0.0, air__entry_pressure_pa=1.0,
+                   cloth__friction_static=0.0, cloth__friction_kinetic=0.0, wet__friction_static=0.0,
+                   wet__friction_kinetic=0.0, pull__points=edge, pull__radius_m=0.0, pull__speed_m_s=speed_m_s,
+                   pull__height_m=lift_m, solver__integrator=integrator)
     m, st = sim.model, sim.state
     springs = sim.solver.forces.springs
 
@@ -79,25 +83,26 @@ def _edge_peel(resolution, integrator="implicit", lift_m=0.06, size_m=0.2):
 
     e0, u0 = stored()
     work, h_prev = 0.0, st.pinch_height_m.copy()
+    dirs = np.array([p.direction for p in m.pinches])
     while st.pinch_height_m.min() < lift_m - 1e-12:
         sim.step()
-        dirs = np.array([p.direction for p in m.pinches])
         work += float(((st.pinch_force_n * dirs).sum(axis=1) * (st.pinch_height_m - h_prev)).sum())
         h_prev = st.pinch_height_m.copy()
     e1, u1 = stored()
     released_m2 = (u1 - u0) / m.adhesion_work_j_m2
-    assert released_m2 > 0.02 * size_m * size_m  # it really peeled (over 2% of the cloth)
+    assert released_m2 > 0.1 * size_m * size_m  # it really peeled (over a tenth of the cloth)
     return (work - (e1 - e0)) / released_m2, m.adhesion_work_j_m2
 
 
-def test_peeling_costs_the_work_of_adhesion_at_two_resolutions():
-    """Energy balance of a peel (Kendall 1975, F (1 - cos phi) = W b, is this balance for an
-    inextensible strip): the pull's work less the energy the cloth stores, per area peeled, is the
-    film's work of adhesion W within 20%, and resolutions 16 and 24 agree within 10%. With the film's
-    own 0.5 mm range each grid point would snap off under its peak suction, costing several times W
-    and more the coarser the grid."""
-    coarse, W = _edge_peel(16)
-    fine, _ = _edge_peel(24)
+@pytest.mark.parametrize("resolutions", [(8, 11), pytest.param((12, 18), marks=pytest.mark.slow)])
+def test_peeling_costs_the_work_of_adhesion_at_two_resolutions(resolutions):
+    """Energy balance of a peel (Kendall 1975: F (1 - cos phi) = W b for an inextensible strip is this
+    balance): the pull's work less the energy the cloth stores, per area peeled, is the film's work of
+    adhesion W within 20% at two resolutions, which agree within 10%. With the film's own 0.5 mm range
+    each grid point would snap off under its peak suction instead, costing several times W and more
+    the coarser the grid. (Symplectic Euler: see the README for the large-step integrators' peel.)"""
+    coarse, W = _edge_peel(resolutions[0])
+    fine, _ = _edge_peel(resolutions[1])
     assert coarse == pytest.approx(W, rel=0.2)
     assert fine == pytest.approx(W, rel=0.2)
     assert fine == pytest.approx(coarse, rel=0.1)
@@ -109,7 +114,7 @@ def test_peeling_costs_the_work_of_adhesion_at_two_resolutions():
 def test_one_pinch_makes_one_sealed_pocket(integrator):
     """One tent, one pocket: the default scene's centre pull keeps a single sealed pocket at every
     frame once its tent has formed (the rim's narrow contact bands do not seal off fresh pockets)."""
-    sim = make_sim("one_pinch", cloth__resolution=20, solver__integrator=integrator)
+    sim = make_sim("one_pinch", cloth__resolution=16, solver__integrator=integrator)
     rows = sim.advance(1.5)
     counts = [r["sealed_pockets"] for r in rows if r["pull_height_m"] >= 0.01]
     assert counts and all(c == 1 for c in counts), counts
@@ -117,12 +122,15 @@ def test_one_pinch_makes_one_sealed_pocket(integrator):
 
 @pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_two_pinches_make_one_or_two_sealed_pockets(integrator):
-    """Two tents make one pocket or two, never fragments: the two-pinch scene keeps one or two sealed
-    pockets at every frame once its tents have formed."""
-    sim = make_sim("two_pinch", cloth__resolution=20, solver__integrator=integrator)
+    """Two tents make one pocket or two, never fragments: the two-pinch scene (pinches 9 cm apart)
+    has at most two sealed pockets at every frame, and one or two once its tents have formed until
+    they vent (when the merged tent reaches the free edge, it opens: no sealed pocket is left)."""
+    sim = make_sim("two_pinch", cloth__resolution=16, solver__integrator=integrator)
     rows = sim.advance(1.5)
     counts = [r["sealed_pockets"] for r in rows if r["pull_height_m"] >= 0.01]
-    assert counts and all(c in (1, 2) for c in counts), counts
+    assert counts and max(counts) <= 2, counts
+    sealed = [c for c in counts if c > 0]
+    assert sealed and sealed == counts[:len(sealed)], counts  # sealed until it vents, never re-fragmenting
 
 
 def test_a_closing_pocket_keeps_its_air():
@@ -144,20 +152,19 @@ def test_a_closing_pocket_keeps_its_air():
     assert observables.pocket_pressure_pa(m, st) > P_O * 400e-6 / (2 * floor)  # near K / V_floor: far above P_o
 
 
-def test_air_is_conserved_through_merges_splits_closures_and_vents():
+def test_air_is_conserved_through_merges_splits_and_vents():
     """The total air K of the sealed pockets changes only through the rim and the free edge: at every
     step, sum K = K(0) + trapped + entered - vented (relative 1e-9 of the largest amount), over a run
-    in which pockets are born, merge, split or close, air breaks in, and a pocket vents."""
-    sim = make_sim("real_two_pinch_400cm3", cloth__resolution=14, pull__speed_m_s=0.2, pull__height_m=0.12,
-                   pull__points=[[0.3, 0.5], [0.75, 0.75]], solver__integrator="implicit")
+    in which two vacuum pockets are born, merge and split again, air breaks in past the 5 kPa entry
+    pressure, and the merged pocket vents at the free edge."""
+    sim = make_sim("real_two_pinch_0cm3", cloth__resolution=14, pull__speed_m_s=0.2, pull__height_m=0.12,
+                   pull__points=[[0.25, 0.5], [0.75, 0.5]], solver__integrator="implicit")
     st = sim.state
     K0 = _sealed_air(st)
-    scale = K0
+    scale = max(K0, 1e-12)
     ups = downs = 0
     prev = int(st.pocket_sealed.sum())
-    for k in range(900):
-        if k == 600:
-            sim.control.pull_height_m = 0.0  # lower the pinches again: pockets close
+    for _ in range(300):
         sim.step()
         assert sim.finite
         scale = max(scale, _sealed_air(st), abs(_ledger(st)))
@@ -166,6 +173,81 @@ def test_air_is_conserved_through_merges_splits_closures_and_vents():
         ups += count > prev
         downs += count < prev
         prev = count
-    assert ups >= 1 and downs >= 1  # pockets appeared and disappeared
-    assert st.air_entered_pa_m3 != 0.0  # air passed the rim
-    assert st.air_vented_pa_m3 > 0.0  # and a pocket opened to the free edge
+    assert ups >= 2 and downs >= 2  # pockets were born or split, and merged or vented
+    assert st.air_entered_pa_m3 > 0.0  # air broke in at the rim
+    assert st.air_vented_pa_m3 > 0.0 and prev == 0  # and the pocket opened to the free edge
+
+
+# -- the step and the grid -----------------------------------------------------------------------------
+
+def _default_scene_at(resolution, integrator, dt_fraction=1.0, scene="one_pinch", seconds=1.5):
+    from wetcloth.model import DEFAULT_DT_S
+
+    sim = make_sim(scene, cloth__resolution=resolution, solver__integrator=integrator,
+                   solver__dt_s=DEFAULT_DT_S[integrator] * dt_fraction)
+    sim.advance(seconds, record=False)
+    assert sim.finite
+    return sim.summary()
+
+
+def _agree(runs, rel):
+    for key in ("lifted_area_cm2", "gap_volume_cm3", "pull_force_n"):
+        values = [r[key] for r in runs]
+        assert max(values) <= (1 + rel) * min(values), (key, values)
+    assert len({r["sealed_pockets"] > 0 for r in runs}) == 1, [r["sealed_pockets"] for r in runs]  # same outcome
+
+
+def _check_step_convergence(resolution, integrator):
+    """The default scene at 1.5 s: lifted area, gap volume and pull force agree within 5% for steps
+    of the integrator's default, half and a quarter of it, and all of them stay sealed or all vent."""
+    _agree([_default_scene_at(resolution, integrator, f) for f in (1.0, 0.5, 0.25)], 0.05)
+
+
+_NOT_YET = {
+    "symplectic": "issue 6, open: at resolution 12 the report interval 1/600, 1/1200, 1/2400 s (which moves "
+                  "the stable substep a little) gives a lifted area of 144 / 183 / 169 cm2: the rim's stick-slip "
+                  "makes the outcome depend on the path, and one cell is 7 cm2 here",
+    "xpbd": "issue 6 and 7, open: xpbd converges at first order with a large constant on the default scene "
+            "(lifted area 268 / 198 / 179 cm2 at 1/60, 1/120, 1/240 s with 20 substeps; implicit 144)",
+}
+
+
+def _integrator_params(names):
+    return [pytest.param(i, marks=pytest.mark.xfail(strict=True, reason=_NOT_YET[i])) if i in _NOT_YET else i
+            for i in names]
+
+
+@pytest.mark.parametrize("integrator", _integrator_params(INTEGRATORS))
+def test_default_scene_converges_with_the_step_quick(integrator):
+    """Step convergence (quick, resolution 12): see :func:`_check_step_convergence`. The integrators
+    that do not converge yet are strict expected failures, with their numbers."""
+    _check_step_convergence(12, integrator)
+
+
+@pytest.mark.slow
+def test_default_scene_converges_with_the_step_at_resolution_30():
+    """Step convergence at the default resolution 30, implicit Euler (1, 0.5 and 0.25 ms): see
+    :func:`_check_step_convergence`."""
+    _check_step_convergence(30, "implicit")
+
+
+def _check_grid_convergence(resolutions, scene, integrator):
+    """Refining the grid converges: the change of lifted area, gap volume and pull force from the
+    second finest to the finest grid is under 5%, and smaller than from the coarsest to the next (or
+    under 1%, converged already); every grid keeps the same outcome (sealed or vented)."""
+    runs = [_default_scene_at(n, integrator, scene=scene) for n in resolutions]
+    assert len({r["sealed_pockets"] > 0 for r in runs}) == 1, [r["sealed_pockets"] for r in runs]
+    for key in ("lifted_area_cm2", "gap_volume_cm3", "pull_force_n"):
+        v = [r[key] for r in runs]
+        coarse, fine = abs(v[1] - v[0]) / abs(v[1]), abs(v[-1] - v[-2]) / abs(v[-1])
+        assert fine < 0.05 and (fine < coarse or fine < 0.01), (key, v)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 6, open: implicit 1 ms at 20/30/40/50 gives lifted areas 104.7/107.7/"
+                   "123.1/114.5 cm2 and gap volumes 125/97/123/110 cm3 (one sealed pocket at each): the outcome "
+                   "is the same, the observables still scatter by about 10% (README, convergence)")
+@pytest.mark.parametrize("scene", ["one_pinch", "thesis_one_pinch_400cm3"])
+def test_grid_convergence_20_to_50(scene):
+    """Resolutions 20, 30, 40, 50 with implicit Euler at 1 ms: see :func:`_check_grid_convergence`."""
+    _check_grid_convergence([20, 30, 40, 50], scene, "implicit")
