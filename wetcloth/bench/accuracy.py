@@ -107,7 +107,10 @@ def sampled_run(scene: str, overrides: dict, times: np.ndarray, max_run_s: float
 
 
 # -- the reference cache ------------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=None)
 def physics_hash(integrator: str) -> str:
+    """A hash of the physics sources, taken once per process: the code this process runs, even if the files
+    change on disk while it does."""
     root = Path(__file__).resolve().parent.parent
     files = []
     for name in PHYSICS_SOURCES:
@@ -332,6 +335,7 @@ def run(args) -> int:
         except SceneError as e:
             raise BenchError(f"--scenes {sc}: {e}") from None
     names = [n for n in integrators(args.integrators) if schema_accepts(n)]
+    physics_hash(REFERENCE)  # now, while the sources on disk are the ones imported
     cache = cache_dir(args.cache)
     out = Output("accuracy", args.json, args.out, args.plot)
     times = np.arange(1, int(round(cfg["seconds"] / cfg["sample_s"])) + 1) * cfg["sample_s"]
