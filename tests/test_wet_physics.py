@@ -121,7 +121,7 @@ def test_thesis_claims_at_five_cm_centre_pull():
 def test_entry_pressure_caps_suction_and_lowers_the_pull():
     """Capillary entry pressure: with p_entry = 5 kPa, P_o - P stays at or below 5 kPa (relative
     1e-9) at every step, and the pull force is below the sealed model's."""
-    sealed = _centre_pull()
+    sealed = _centre_pull(solver__integrator="implicit")
     sim = make_sim("real_one_pinch_0cm3", cloth__resolution=20, pull__speed_m_s=0.1, solver__integrator="implicit")
     suction = []
     for _ in range(650):
