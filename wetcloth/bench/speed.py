@@ -135,8 +135,17 @@ def run(args) -> int:
              f"warm-up {cfg['warmup_s']} s, {cfg['repeats']} windows of {cfg['window_s']} s (median), "
              f"wall cap {cfg['max_wall_s']} s per measurement")
     rows, effect_rows = [], []
-    for n in cfg["resolutions"]:
+    too_slow = {}  # integrator -> the row at which one step already passed the cap
+    for n in sorted(cfg["resolutions"]):
         for name in names:
+            if name in too_slow:  # a larger grid costs more per step: do not start a step that cannot fit
+                prev = too_slow[name]
+                row = {"table": "speed", "scene": args.scene, "n": n, "n_points": n * n, "integrator": name,
+                       "is_default": is_default(name), "thesis_fps": THESIS_FPS.get(n * n), "status": "skipped",
+                       "note": f"one step at {prev['n_points']} points already passed the {cfg['max_wall_s']:g} s cap"}
+                rows.append(row)
+                out.row(row)
+                continue
             try:
                 row, sim = measure(args.scene, name, n, cfg["warmup_s"], cfg["window_s"], cfg["repeats"],
                                    cfg["min_steps"], cfg["max_wall_s"], extra)
@@ -146,6 +155,8 @@ def run(args) -> int:
                             "note": f"{type(e).__name__}: {e}"}, None
             rows.append(row)
             out.row(row)
+            if row.get("status") == "skipped" and "one step takes" in row.get("note", ""):
+                too_slow[name] = row
             if not args.json:
                 out.note(_progress(row))
             if is_default(name) and sim is not None and sim.finite and not args.no_effects:
