@@ -217,6 +217,8 @@ def _tables(out: Output, rows: list[dict], effect_rows: list[dict], cfg: dict) -
     def cell(e):
         if not e["active"] and not e["calls_per_step"]:
             return "–"
+        if not e["calls_per_step"]:
+            return "in its own kernels"
         return f"{e['s_per_step'] * 1e3:.3g} ({100 * e['share']:.0f}%)"
 
     body = [[name] + [cell(by_n[n][name]) for n in cols] for name in effects]
@@ -228,7 +230,8 @@ def _tables(out: Output, rows: list[dict], effect_rows: list[dict], cfg: dict) -
     body.append(["integrator's own work (solve, bookkeeping)"] + own)
     body.append(["whole step"] + [f"{next(iter(by_n[n].values()))['step_s'] * 1e3:.3g}" for n in cols])
     name = effect_rows[0]["integrator"]
-    out.table(f"Cost of each effect per step ({name}, the default integrator; '–': not active in this scene)",
+    out.table(f"Cost of each effect per step ({name}, the default integrator; '–': not active in this scene; "
+              "'in its own kernels': computed inside the integrator, counted in its own work)",
               header, body, note="Measured inside real steps, each effect's functions wrapped in a timer "
                                  "(about 1 µs per call); a call made inside another timed call counts with it.")
 
