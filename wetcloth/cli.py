@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import writable_folder
 from .model import build_model
 from .scene import SceneError, describe_keys, list_scenes, load_scene
 from .simulation import Simulation
@@ -73,13 +74,7 @@ def cmd_run(args) -> int:
         raise UserError(f"--seconds {args.seconds!r} is not allowed: expected a number of seconds in [0, 100000]")
     out_dir = None
     if args.out:
-        out_dir = Path(args.out)
-        try:
-            out_dir.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise UserError(f"--out {args.out}: cannot create the folder ({e.strerror})") from None
-        if not os.access(out_dir, os.W_OK):
-            raise UserError(f"--out {args.out}: the folder is not writable")
+        out_dir = writable_folder(args.out, "--out", UserError)
     sim = Simulation(build_model(scene))
     seconds = args.seconds if args.seconds is not None else sim.default_duration_s()
     last = [time.perf_counter()]

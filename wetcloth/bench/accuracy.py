@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import observables
+from ..files import writable_folder
 from ..scene import SCHEMA, SceneError
 from ..simulation import Simulation
 from ..solvers import SOLVERS
@@ -131,13 +132,7 @@ def cache_dir(arg: str | None) -> Path:
         d = Path(arg)
     else:
         d = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "wetcloth"
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise BenchError(f"--cache {d}: cannot create the folder ({e.strerror})") from None
-    if not os.access(d, os.W_OK):
-        raise BenchError(f"--cache {d}: the folder is not writable")
-    return d
+    return writable_folder(d, "--cache", BenchError)
 
 
 def cached_run(cache: Path, scene: str, overrides: dict, times: np.ndarray, out: Output) -> dict:

@@ -15,6 +15,7 @@ import tempfile
 from pathlib import Path
 from typing import Iterable
 
+from ..files import writable_folder
 from ..scene import SCHEMA, SceneError
 from ..solvers import SOLVERS
 
@@ -122,12 +123,7 @@ class Output:
         for path, flag in ((self.out_dir, "--out"), (self.plot_path.parent if self.plot_path else None, "--plot")):
             if path is None:
                 continue
-            try:
-                path.mkdir(parents=True, exist_ok=True)
-            except OSError as e:
-                raise BenchError(f"{flag} {path}: cannot create the folder ({e.strerror})") from None
-            if not os.access(path, os.W_OK):
-                raise BenchError(f"{flag} {path}: the folder is not writable")
+            writable_folder(path, flag, BenchError)
         if self.plot_path is not None and self.plot_path.suffix.lower() not in (".png", ".svg", ".pdf"):
             raise BenchError(f"--plot {plot}: expected a file name ending in .png, .svg or .pdf")
 
