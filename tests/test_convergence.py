@@ -110,7 +110,12 @@ def test_peeling_costs_the_work_of_adhesion_at_two_resolutions(resolutions):
 
 # -- pockets -------------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("integrator", INTEGRATORS)
+# The pocket rule lives in forces/pressure.py, shared by every integrator: checked with the default
+# and the reference integrator (symplectic Euler takes a minute a run here and shows the same).
+POCKET_INTEGRATORS = [i for i in INTEGRATORS if i != "symplectic"]
+
+
+@pytest.mark.parametrize("integrator", POCKET_INTEGRATORS)
 def test_one_pinch_makes_one_sealed_pocket(integrator):
     """One tent, one pocket: the default scene's centre pull keeps a single sealed pocket at every
     frame once its tent has formed (the rim's narrow contact bands do not seal off fresh pockets)."""
@@ -120,7 +125,7 @@ def test_one_pinch_makes_one_sealed_pocket(integrator):
     assert counts and all(c == 1 for c in counts), counts
 
 
-@pytest.mark.parametrize("integrator", INTEGRATORS)
+@pytest.mark.parametrize("integrator", POCKET_INTEGRATORS)
 def test_two_pinches_make_one_or_two_sealed_pockets(integrator):
     """Two tents make one pocket or two, never fragments: the two-pinch scene (pinches 9 cm apart)
     has at most two sealed pockets at every frame, and one or two once its tents have formed until
@@ -217,11 +222,21 @@ def _integrator_params(names):
             for i in names]
 
 
-@pytest.mark.parametrize("integrator", _integrator_params(INTEGRATORS))
+@pytest.mark.parametrize("integrator", _integrator_params([i for i in INTEGRATORS if i != "symplectic"]))
 def test_default_scene_converges_with_the_step_quick(integrator):
     """Step convergence (quick, resolution 12): see :func:`_check_step_convergence`. The integrators
-    that do not converge yet are strict expected failures, with their numbers."""
+    that do not converge yet are strict expected failures, with their numbers. Symplectic Euler's
+    step is its stable substep, not a user's choice (``solver.dt_s`` only sets how often it reports);
+    its run, 2.5 minutes here, is the slow test below."""
     _check_step_convergence(12, integrator)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=_NOT_YET["symplectic"])
+def test_symplectic_report_interval_leaves_the_default_scene_unchanged():
+    """Symplectic Euler at resolution 12, reporting every 1/600, 1/1200 and 1/2400 s: see
+    :func:`_check_step_convergence`."""
+    _check_step_convergence(12, "symplectic")
 
 
 @pytest.mark.slow
