@@ -208,10 +208,13 @@ def build_model(scene: dict) -> Model:
     # Heights are measured along `up` from the surface under the cloth's start centre.
     ref_point = origin + (cl["start_gap_m"] * up if obj["kind"] == "none" else 0.0)
     held = np.zeros(n * n, bool)
+    # Each point's cell, the square of side h around it clipped to the cloth: a whole cell under a
+    # fingertip is held rigidly.
+    lo, hi = np.clip(uv * size - h / 2, 0.0, size), np.clip(uv * size + h / 2, 0.0, size)
+    cell = np.prod(hi - lo, axis=1)
     for u, v in pull["points"]:
         centre_uv = np.array([u, v]) * size
         covered = _coverage_m2(uv * size, h, size, centre_uv, pull["radius_m"], pull["shape"])
-        cell = _coverage_m2(uv * size, h, size, centre_uv, np.inf, "square")
         rigid = np.flatnonzero(covered >= cell * (1 - 1e-9))
         grip = np.flatnonzero((covered > 0) & (covered < cell * (1 - 1e-9)))
         if len(rigid) + len(grip) == 0:
