@@ -24,8 +24,6 @@ Output folder::
 from __future__ import annotations
 
 import copy
-import csv
-import io
 import itertools
 import json
 import math
@@ -42,7 +40,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .model import build_model
-from .scene import SceneError, load_scene, parse_override
+from .scene import SceneError, load_scene, parse_override, split_assignment
 from .simulation import FRAME_S, Simulation
 
 CONNECT_TIMEOUT_S = 3.0  # seconds to reach a Dask scheduler
@@ -90,12 +88,8 @@ def parse_vary(texts: list[str]) -> list[tuple[str, list[str]]]:
     """``--vary KEY=V1,V2,...`` flags to (key, [value texts]); the texts are TOML, as for --set."""
     out: list[tuple[str, list[str]]] = []
     for text in texts or []:
-        if "=" not in text:
-            raise RecordError(f"--vary {text!r}: expected SECTION.KEY=V1,V2,..., e.g. air.initial_volume_cm3=0,400")
-        key, values = text.split("=", 1)
-        key = key.strip()
-        if key.count(".") != 1:
-            raise RecordError(f"--vary {text!r}: the key must be SECTION.KEY, e.g. cloth.wetness")
+        key, values = split_assignment(text, "--vary", "SECTION.KEY=V1,V2,...", "air.initial_volume_cm3=0,400",
+                                       RecordError)
         vals = split_values(values)
         if not values.strip() or any(v == "" for v in vals):
             raise RecordError(f"--vary {text!r}: expected a comma-separated list of values, none empty")

@@ -248,14 +248,22 @@ def validate(raw: dict[str, Any], source: str = "scene") -> dict[str, dict[str, 
     return scene
 
 
-def parse_override(text: str) -> tuple[str, str, Any]:
-    """Parse one ``--set section.key=VALUE`` (VALUE in TOML syntax)."""
+def split_assignment(text: str, flag: str, form: str, example: str,
+                     error: type[SceneError] = SceneError) -> tuple[str, str]:
+    """Split a ``SECTION.KEY=...`` flag value into the key and the text after ``=``; one line
+    naming the flag (``--set``, ``--vary``) and the expected ``form`` otherwise."""
     if "=" not in text:
-        raise SceneError(f"--set {text!r}: expected SECTION.KEY=VALUE, e.g. pull.height_m=0.1")
+        raise error(f"{flag} {text!r}: expected {form}, e.g. {example}")
     name, value_text = text.split("=", 1)
     name = name.strip()
     if name.count(".") != 1:
-        raise SceneError(f"--set {text!r}: the key must be SECTION.KEY, e.g. cloth.wetness")
+        raise error(f"{flag} {text!r}: the key must be SECTION.KEY, e.g. cloth.wetness")
+    return name, value_text
+
+
+def parse_override(text: str) -> tuple[str, str, Any]:
+    """Parse one ``--set section.key=VALUE`` (VALUE in TOML syntax)."""
+    name, value_text = split_assignment(text, "--set", "SECTION.KEY=VALUE", "pull.height_m=0.1")
     sec, key = name.split(".")
     try:
         value = tomllib.loads(f"v = {value_text.strip()}")["v"]
