@@ -1,5 +1,7 @@
 """Shared helpers for the physics tests."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -27,3 +29,13 @@ def pocket_volume_from_mesh(x: np.ndarray, tris: np.ndarray, label: np.ndarray, 
     a, b, c = x[t[:, 0]], x[t[:, 1]], x[t[:, 2]]
     area = 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
     return float((np.maximum(area, 0.0) * (a[:, 2] + b[:, 2] + c[:, 2]) / 3.0).sum())
+
+
+def assert_corner_bounded(summary: dict, height_m: float) -> None:
+    """A parameter-box corner stayed sane: finite, outside the table by less than 1 mm, below 1 m,
+    the pinch at its height (1e-9 m), and a finite pull force and pocket pressure."""
+    assert summary["finite"]
+    assert summary["min_height_m"] > -1e-3
+    assert summary["max_height_m"] < 1.0
+    assert summary["pull_height_m"] == pytest.approx(height_m, abs=1e-9)
+    assert math.isfinite(summary["pull_force_n"]) and math.isfinite(summary["pocket_pressure_pa"])

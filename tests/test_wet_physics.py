@@ -7,7 +7,7 @@ import pytest
 
 from wetcloth import observables
 
-from conftest import INTEGRATORS, make_sim, pocket_volume_from_mesh
+from conftest import assert_corner_bounded, INTEGRATORS, make_sim, pocket_volume_from_mesh
 
 P_O = 101325.0
 G = 9.8
@@ -208,12 +208,7 @@ def _box_corner(resolution, wetness, air_cm3, height_m, integrator, speed_m_s, s
                    air__initial_volume_cm3=air_cm3, pull__height_m=height_m, pull__speed_m_s=speed_m_s,
                    solver__integrator=integrator)
     sim.advance(seconds, record=False)
-    s = sim.summary()
-    assert s["finite"]
-    assert s["min_height_m"] > -1e-3
-    assert s["max_height_m"] < 1.0
-    assert s["pull_height_m"] == pytest.approx(height_m, abs=1e-9)
-    assert math.isfinite(s["pull_force_n"]) and math.isfinite(s["pocket_pressure_pa"])
+    assert_corner_bounded(sim.summary(), height_m)
 
 
 @pytest.mark.parametrize("v0_cm3", [1.0, 400.0])

@@ -8,7 +8,6 @@ the compiled sweep is the NumPy sweep, it is stable at every corner of the
 parameter box at its largest accepted step, and its knobs are validated.
 """
 
-import math
 
 import numpy as np
 import pytest
@@ -17,7 +16,7 @@ from wetcloth import SceneError, observables
 from wetcloth.solvers import _xpbd_kernels
 from wetcloth.solvers.xpbd import SmallStepsXPBD
 
-from conftest import make_sim
+from conftest import assert_corner_bounded, make_sim
 
 G = 9.8
 
@@ -109,12 +108,7 @@ def test_parameter_box_corners_at_the_largest_accepted_step(wetness, air_cm3, he
                    air__initial_volume_cm3=air_cm3, pull__height_m=height_m, pull__speed_m_s=1.0,
                    solver__integrator="xpbd", solver__dt_s=0.1, solver__substeps=1, solver__iterations=1)
     sim.advance(1.0, record=False)
-    s = sim.summary()
-    assert s["finite"]
-    assert s["min_height_m"] > -1e-3
-    assert s["max_height_m"] < 1.0
-    assert s["pull_height_m"] == pytest.approx(height_m, abs=1e-9)
-    assert math.isfinite(s["pull_force_n"]) and math.isfinite(s["pocket_pressure_pa"])
+    assert_corner_bounded(sim.summary(), height_m)
 
 
 @pytest.mark.parametrize("key,value", [("solver.substeps", -1), ("solver.substeps", 2.5), ("solver.iterations", 1001),
