@@ -39,11 +39,9 @@ def test_pull_of_a_hanging_cloth_at_rest_is_its_weight():
 
 def test_pocket_pressure_solves_boyle_implicitly():
     """Boyle (eq. 3.8) at the end of the substep: the pressure difference q that the solver applies to
-    a sealed pocket satisfies (q + P_o) (V + c (q - q_0)) = K, with V the volume the constraints left
-    under the pressure q_0 already applied and c (q - q_0) the volume the change's own displacement
-    adds (relative 1e-12); and the displacement h^2 (q - q_0) g / m it applies does change the volume
-    by that much. At rest (q_0 the pressure at V) the change is zero: the constraints that hold the
-    cloth against the pressure are not taken for motion."""
+    a sealed pocket satisfies (q + P_o) (V* + c q) = K, with V* the volume after the prediction and
+    c q the volume the pressure's own displacement adds (relative 1e-12); and the displacement
+    h^2 q g / m it applies does change the volume by c q."""
     sim = make_sim(None, cloth__resolution=10, cloth__wetness=1.0, air__initial_volume_cm3=400.0,
                    pull__points=[[0.5, 0.5]], pull__hold_edge=True, solver__integrator="xpbd")
     sim.advance(0.1, record=False)
@@ -54,23 +52,18 @@ def test_pocket_pressure_solves_boyle_implicitly():
     air.update(st, x, d, n, 0.0)
     k = int(np.flatnonzero(st.pocket_sealed)[0])
     assert air.stiffness[k] > 0
+    rng = np.random.default_rng(3)
+    x_pred = x + 1e-4 * rng.standard_normal(x.shape) * s.free[:, None]
+    q = s._pressure(st, air, x_pred, x, h, np.asarray(st.pocket_volume_m3, float))[k]
     P_o = sim.model.atmospheric_pressure_pa
-    V0 = np.asarray(st.pocket_volume_m3, float)
-    q_rest = np.asarray(st.pocket_pressure_pa, float) - P_o
-    assert s._pressure(st, air, V0, q_rest, h)[k] == pytest.approx(q_rest[k], rel=1e-9, abs=1e-6)
     sel = air.grad_label == k
     pt, g = air.grad_point[sel], air.grad[sel]
-    rng = np.random.default_rng(3)
-    x_moved = x + 1e-4 * rng.standard_normal(x.shape) * s.free[:, None]
-    V = V0.copy()
-    V[k] += float((g * (x_moved[pt] - x[pt])).sum())
-    q0 = q_rest + 50.0
-    q = s._pressure(st, air, V, q0, h)[k]
+    V_star = st.pocket_volume_m3[k] + float((g * (x_pred[pt] - x[pt])).sum())
     c = h * h * float(((g * g).sum(axis=1) * s.inv_mass[pt]).sum())
     K = st.pocket_air_pa_m3[k]
-    assert (q + P_o) * (V[k] + c * (q - q0[k])) == pytest.approx(K, rel=1e-12)
-    moved = h * h * (q - q0[k]) * g * s.inv_mass[pt, None]
-    assert float((g * moved).sum()) == pytest.approx(c * (q - q0[k]), rel=1e-12)
+    assert (q + P_o) * (V_star + c * q) == pytest.approx(K, rel=1e-12)
+    moved = h * h * q * g * s.inv_mass[pt, None]
+    assert float((g * moved).sum()) == pytest.approx(c * q, rel=1e-12)
 
 
 def test_substeps_converge_at_first_order():

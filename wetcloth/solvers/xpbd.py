@@ -57,9 +57,6 @@ from .base import Solver
 # point touches or lifts; in between their volumes follow their gradients (exact over a plane while
 # the projected areas hold), which is all Boyle's law needs.
 AIR_EVERY = 4
-# The largest Boyle stiffness, relative to the points' inertia over a substep, whose pressure the
-# predictor applies in full (see SmallStepsXPBD._predictor_pressure).
-KAPPA_C_EXPLICIT = 1000.0
 
 
 class _Family:
@@ -194,69 +191,25 @@ class SmallStepsXPBD(Solver):
         x += dx
 
     # -- pockets ----------------------------------------------------------------------------
-    def _pressure(self, state, air, V: np.ndarray, q_base: np.ndarray, h: float) -> np.ndarray:
-        """q = P - P_o per pocket at the substep's end: Boyle's law solved implicitly for the change from
-        ``q_base`` (already applied this substep) at the pockets' volumes ``V`` after the constraints."""
+    def _pressure(self, state, air, x_pred: np.ndarray, x: np.ndarray, h: float, V: np.ndarray) -> np.ndarray:
+        """q = P - P_o per pocket at the substep's end, Boyle's law solved implicitly (see module doc);
+        ``V`` the pockets' volumes at ``x``."""
         P_o = self.model.atmospheric_pressure_pa
         pt, lab, g = air.grad_point, air.grad_label, air.grad
-        M = len(q_base)
-        if M == 0 or not len(pt):
-            return q_base
-        c = h * h * np.bincount(lab, weights=(g * g).sum(axis=1) * self.inv_mass[pt], minlength=M)
-        K = np.asarray(state.pocket_air_pa_m3, float)
-        boyle = (air.stiffness > 0) & np.asarray(state.pocket_sealed)
-        # (q + P_o) (V + c (q - q_base)) = K: with Vs = V - c q_base, c q^2 + (Vs + c P_o) q + (P_o Vs - K) = 0,
-        # the root with Vs + c q > 0, written without cancellation.
-        Vs = V - c * q_base
-        disc = np.sqrt(np.maximum((Vs - c * P_o) ** 2 + 4.0 * c * K, 0.0))
-        den = Vs + c * P_o + disc
-        q = np.where(boyle & (den > 0), 2.0 * (K - P_o * Vs) / np.maximum(den, 1e-300), q_base)
-        p_entry = self.model.entry_pressure_pa
-        if np.isfinite(p_entry):  # the rim's capillary valve (air in or out past p_entry), as AirPockets does
-            q = np.where(boyle, np.clip(q, -p_entry, p_entry), q)
-        return q
-
-    def _predictor_pressure(self, state, air, q: np.ndarray, h: float) -> np.ndarray:
-        """The part of the last pressure ``q`` that moves the points before the constraints (explicit).
-
-        All of it unless the pocket is far stiffer than the points' inertia over a substep: its Boyle
-        stiffness kappa = K / V^2 times the volume c = h^2 sum |g|^2 / m that a unit pressure moves
-        the free points (kappa c is about 40 for the default scene's tent at 1/1200 s, and 1e5 for a
-        squeezed dome at a 0.1 s substep). Past KAPPA_C_EXPLICIT the predictor passes on
-        q KAPPA_C_EXPLICIT / (kappa c) and the implicit solve after the constraints (_pressure) does
-        the rest; for free points that is backward Euler whatever the split, so only the constraints'
-        answer to the push differs: a pocket squeezed at a large step is not thrown by its own push.
-        """
-        pt, lab, g = air.grad_point, air.grad_label, air.grad
-        M = len(q)
+        M = len(state.pocket_pressure_pa)
+        q = np.asarray(state.pocket_pressure_pa, float) - P_o
         if M == 0 or not len(pt):
             return q
-        c = h * h * np.bincount(lab, weights=(g * g).sum(axis=1) * self.inv_mass[pt], minlength=M)
-        kappa = np.where(np.asarray(state.pocket_sealed), air.stiffness, 0.0)
-        return q * np.minimum(1.0, KAPPA_C_EXPLICIT / np.maximum(kappa * c, 1e-300))
-
-    def _air_step(self, air, q: np.ndarray, x: np.ndarray, d_n: np.ndarray, finite: np.ndarray, n: np.ndarray,
-                  h: float, f_air: np.ndarray) -> None:
-        """Move the pockets' points by the pressure q (per pocket) over a substep; add its force to ``f_air``.
-
-        Suction draws a point at most onto the object within a substep (the contact would stop it there):
-        a pull of up to P_o on a cell may not carry it through. ``d_n`` is each point's gap now.
-        """
-        pt, lab, g = air.grad_point, air.grad_label, air.grad
-        if not len(pt) or not q.any():
-            return
-        N = len(x)
-        f = np.empty((N, 3))
-        for comp in range(3):
-            f[:, comp] = np.bincount(pt, weights=q[lab] * g[:, comp], minlength=N)
-        f_air += f
-        step = (h * h) * self.inv_mass[:, None] * f
-        if self.contact:
-            inward = -np.einsum("ij,ij->i", step, n)
-            over = finite & (inward > np.maximum(d_n, 0.0))
-            if over.any():
-                step[over] *= (np.maximum(d_n[over], 0.0) / inward[over])[:, None]
-        x += step
+        inv = self.inv_mass[pt]
+        dV = np.bincount(lab, weights=(g * (x_pred[pt] - x[pt])).sum(axis=1), minlength=M)
+        c = h * h * np.bincount(lab, weights=(g * g).sum(axis=1) * inv, minlength=M)
+        K = np.asarray(state.pocket_air_pa_m3, float)
+        boyle = (air.stiffness > 0) & np.asarray(state.pocket_sealed)
+        Vs = V + dV
+        # c q^2 + (V* + c P_o) q + (P_o V* - K) = 0, the root with V* + c q > 0, written without cancellation.
+        disc = np.sqrt(np.maximum((Vs - c * P_o) ** 2 + 4.0 * c * K, 0.0))
+        q_imp = 2.0 * (K - P_o * Vs) / np.maximum(Vs + c * P_o + disc, 1e-300)
+        return np.where(boyle & (Vs + c * P_o + disc > 0), q_imp, q)
 
     # -- the step -----------------------------------------------------------------------------
     def _step(self, state, control, dt: float) -> None:
@@ -291,7 +244,6 @@ class SmallStepsXPBD(Solver):
         f = np.empty_like(x)
         self.last_contacts = 0
         reaction = np.zeros((len(pin), 3))
-        q_last = None
         for k in range(n_sub):
             targets = self.advance_pinches(state, control, h, state.t_s + k * h)
             v_old_pin = v[pin].copy()
@@ -300,20 +252,33 @@ class SmallStepsXPBD(Solver):
             changed = bool(self.contact and k > 0 and update_touching(state.touching, dk, m.touch_gap_m, m.lift_gap_m))
             self._air_age += h
             x[pin] = targets
-            # Pockets: labels and air carried over at the substep's start; the pressure of the last
-            # substep moves the points (explicit), the constraints answer, and then Boyle's law is
-            # solved implicitly for the change at the volume they leave (see _pressure).
+            # Pockets: labels and air carried over at the substep's start, then the pressure
+            # with Boyle's law implicit per pocket.
             f_air = None
             if air is not None:
-                if k % AIR_EVERY == 0 or changed or q_last is None:
+                pt, lab, g = air.grad_point, air.grad_label, air.grad
+                if k % AIR_EVERY == 0 or changed:
                     # Relabel and carry the air over (its leak over the time since the last update).
                     air.update(state, x_prev, dk, n, self._air_age)
                     self._air_age = 0.0
+                    pt, lab, g = air.grad_point, air.grad_label, air.grad
                     V_ref, x_ref = np.asarray(state.pocket_volume_m3, float).copy(), x_prev.copy()
-                    q_last = np.asarray(state.pocket_pressure_pa, float) - m.atmospheric_pressure_pa
+                    V = V_ref
+                else:  # same pockets: their volumes follow the gradient from the last update
+                    V = V_ref + np.bincount(lab, weights=(g * (x_prev[pt] - x_ref[pt])).sum(axis=1), minlength=len(V_ref))
+                q = self._pressure(state, air, x, x_prev, h, V)
                 f_air = np.zeros_like(x)
-                q_last = self._predictor_pressure(state, air, q_last, h)
-                self._air_step(air, q_last, x, dk, finite, n, h, f_air)
+                for comp in range(3):
+                    f_air[:, comp] = np.bincount(pt, weights=q[lab] * g[:, comp], minlength=N)
+                step = (h * h) * self.inv_mass[:, None] * f_air
+                if self.contact:
+                    # Suction draws a point at most onto the object within a substep (the contact would
+                    # stop it there): an explicit pull of up to P_o on a cell may not carry it through.
+                    inward = -np.einsum("ij,ij->i", step, n)
+                    over = finite & (inward > np.maximum(dk, 0.0))
+                    if over.any():
+                        step[over] *= (np.maximum(dk[over], 0.0) / inward[over])[:, None]
+                x += step
             # Constraints (the last substep also collects their forces on the pinched points).
             fc = np.zeros_like(x) if (len(pin) and k == n_sub - 1) else None
             self.lam_flat[:] = 0.0
@@ -332,13 +297,6 @@ class SmallStepsXPBD(Solver):
                     dl = -(x[gp] - grip.targets(state.pinch_height_m) + alpha * lam_grip) / (w + alpha)
                     lam_grip += dl
                     x[gp] += w * dl
-            if air is not None:  # same pockets: their volumes follow the gradient from the last update
-                pt, lab, g = air.grad_point, air.grad_label, air.grad
-                V = V_ref + np.bincount(lab, weights=(g * (x[pt] - x_ref[pt])).sum(axis=1), minlength=len(V_ref))
-                q = self._pressure(state, air, V, q_last, h)
-                gap = dk + np.where(finite, np.einsum("ij,ij->i", x - x_prev, n), 0.0)
-                self._air_step(air, q - q_last, x, gap, finite, n, h, f_air)
-                q_last = q
             # Contact, friction, velocities.
             hits = self._contact(x, x_prev, v, cand, c_d, c_n, c_x0, clamp, h)
             self.last_contacts = max(self.last_contacts, hits)
