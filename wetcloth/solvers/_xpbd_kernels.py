@@ -151,3 +151,154 @@ if AVAILABLE:
             v[p, 1] = v1 - vn * n1
             v[p, 2] = v2 - vn * n2
         return hits
+
+    @_jit
+    def substeps(k_start, n_sub, air_every, h, t0_s,
+                 x, v, x_prev, x0, d, n, finite, mass, inv_mass, gravity, drag_keep, adh_t, adh_range, dk, f,
+                 touching, touch_gap, lift_gap, contact, has_air,
+                 pinch_height, pull_height, pull_speed, pull_delay, pinch_start, pin, pin_owner, pin_base, pin_dir,
+                 si, sj, rest, k_spring, c_spring, ratio, lam, bending, st, st_w, kb, lam_bend, iterations,
+                 gp, g_owner, g_k, g_base, g_start, g_dir,
+                 pt, lab, grad, V_ref, x_ref, K_air, boyle, q_now, P_o,
+                 cand, c_d, c_n, c_x0, clamp, mu_s, mu_k,
+                 f_air, fc, reaction, counters):
+        """Substeps k_start, k_start + 1, ... of SmallStepsXPBD._step (the NumPy path there is the
+        reference; the same operations in the same order), until the pockets need an update: at the
+        start of a substep k > k_start whose index is a multiple of ``air_every`` or where a point
+        touched or lifted (the flags are updated). Returns that k, or n_sub. ``counters[0]`` keeps
+        the largest number of contacts in a substep."""
+        N = x.shape[0]
+        M = V_ref.shape[0]
+        P = pinch_height.shape[0]
+        G = pt.shape[0]
+        targets = np.empty((pin.shape[0], 3))
+        v_old = np.empty((pin.shape[0], 3))
+        lam_grip = np.zeros((gp.shape[0], 3))
+        dV = np.zeros(M)
+        Vd = np.zeros(M)
+        cs = np.zeros(M)
+        q = np.zeros(M)
+        for k in range(k_start, n_sub):
+            if k > k_start:
+                # The substep's start: touching flags from the gaps along the tangent planes.
+                changed = False
+                if contact:
+                    for p in range(N):
+                        if finite[p]:
+                            gap = d[p] + (x[p, 0] - x0[p, 0]) * n[p, 0] + (x[p, 1] - x0[p, 1]) * n[p, 1] + (x[p, 2] - x0[p, 2]) * n[p, 2]
+                        else:
+                            gap = d[p]
+                        dk[p] = gap
+                        new = gap < lift_gap if touching[p] else gap < touch_gap
+                        if new != touching[p]:
+                            touching[p] = new
+                            changed = True
+                if has_air and (k % air_every == 0 or changed):
+                    return k
+            # The pinches move towards their target at the bounded speed.
+            t = t0_s + k * h
+            if P > 0 and t + h > pull_delay:
+                move = pull_speed * h
+                for a in range(P):
+                    gap = pull_height - pinch_height[a]
+                    pinch_height[a] += min(max(gap, -move), move)
+            for e in range(pin.shape[0]):
+                o = pin_owner[e]
+                lift = (pinch_height[o] if o >= 0 else 0.0) - pinch_start[o if o >= 0 else P]
+                for c in range(3):
+                    targets[e, c] = pin_base[e, c] + lift * pin_dir[e, c]
+                    v_old[e, c] = v[pin[e], c]
+            predict(x, v, x_prev, x0, d, n, finite, mass, gravity, drag_keep, adh_t, adh_range, h, dk, f)
+            for e in range(pin.shape[0]):
+                for c in range(3):
+                    x[pin[e], c] = targets[e, c]
+            last = k == n_sub - 1
+            # The pockets' pressure, Boyle's law implicit per pocket (SmallStepsXPBD._pressure).
+            if M > 0:
+                for a in range(M):
+                    dV[a] = 0.0
+                    Vd[a] = 0.0
+                    cs[a] = 0.0
+                for e in range(G):
+                    p = pt[e]
+                    a = lab[e]
+                    g0, g1, g2 = grad[e, 0], grad[e, 1], grad[e, 2]
+                    Vd[a] += g0 * (x_prev[p, 0] - x_ref[p, 0]) + g1 * (x_prev[p, 1] - x_ref[p, 1]) + g2 * (x_prev[p, 2] - x_ref[p, 2])
+                    dV[a] += g0 * (x[p, 0] - x_prev[p, 0]) + g1 * (x[p, 1] - x_prev[p, 1]) + g2 * (x[p, 2] - x_prev[p, 2])
+                    cs[a] += (g0 * g0 + g1 * g1 + g2 * g2) * inv_mass[p]
+                for a in range(M):
+                    q[a] = q_now[a]
+                    if boyle[a]:
+                        Vs = V_ref[a] + Vd[a] + dV[a]
+                        cc = h * h * cs[a]
+                        disc = np.sqrt(max((Vs - cc * P_o) ** 2 + 4.0 * cc * K_air[a], 0.0))
+                        den = Vs + cc * P_o + disc
+                        if den > 0.0:
+                            q[a] = 2.0 * (K_air[a] - P_o * Vs) / max(den, 1e-300)
+                for p in range(N):
+                    f_air[p, 0] = 0.0
+                    f_air[p, 1] = 0.0
+                    f_air[p, 2] = 0.0
+                for e in range(G):
+                    p = pt[e]
+                    qa = q[lab[e]]
+                    f_air[p, 0] += qa * grad[e, 0]
+                    f_air[p, 1] += qa * grad[e, 1]
+                    f_air[p, 2] += qa * grad[e, 2]
+                for p in range(N):
+                    s0 = h * h * inv_mass[p] * f_air[p, 0]
+                    s1 = h * h * inv_mass[p] * f_air[p, 1]
+                    s2 = h * h * inv_mass[p] * f_air[p, 2]
+                    if contact and finite[p]:
+                        # Suction draws a point at most onto the object within a substep.
+                        inward = -(s0 * n[p, 0] + s1 * n[p, 1] + s2 * n[p, 2])
+                        room = max(dk[p], 0.0)
+                        if inward > room:
+                            r = room / inward
+                            s0 *= r
+                            s1 *= r
+                            s2 *= r
+                    x[p, 0] += s0
+                    x[p, 1] += s1
+                    x[p, 2] += s2
+            # Constraints; the last substep also collects their forces on the pinned points.
+            if last and pin.shape[0] > 0:
+                for p in range(N):
+                    fc[p, 0] = 0.0
+                    fc[p, 1] = 0.0
+                    fc[p, 2] = 0.0
+            collect = last and pin.shape[0] > 0
+            for s in range(lam.shape[0]):
+                lam[s] = 0.0
+            if bending:
+                for s in range(lam_bend.shape[0]):
+                    lam_bend[s, 0] = 0.0
+                    lam_bend[s, 1] = 0.0
+                    lam_bend[s, 2] = 0.0
+            for it in range(iterations):
+                spring_sweep(x, x_prev, inv_mass, si, sj, rest, k_spring, c_spring, ratio, h, lam, fc, collect)
+                if bending:
+                    bending_sweep(x, inv_mass, st, st_w, kb, h, lam_bend, fc, collect)
+                for e in range(gp.shape[0]):  # the fingertip's grip: zero-length compliant constraints
+                    p = gp[e]
+                    o = g_owner[e]
+                    lift = pinch_height[o] - g_start[o]
+                    w = inv_mass[p]
+                    alpha = 1.0 / (g_k[e] * h * h)
+                    for c in range(3):
+                        if it == 0:
+                            lam_grip[e, c] = 0.0
+                        dl = -(x[p, c] - (g_base[e, c] + lift * g_dir[o, c]) + alpha * lam_grip[e, c]) / (w + alpha)
+                        lam_grip[e, c] += dl
+                        x[p, c] += w * dl
+            hits = contact_friction(x, x_prev, v, cand, c_d, c_n, c_x0, mass, clamp, mu_s, mu_k, h)
+            if hits > counters[0]:
+                counters[0] = hits
+            for e in range(pin.shape[0]):
+                p = pin[e]
+                for c in range(3):
+                    v[p, c] = (targets[e, c] - x_prev[p, c]) / h
+                    if last:
+                        other = f[p, c] + fc[p, c] / (h * h) + (f_air[p, c] if M > 0 else 0.0)
+                        reaction[e, c] = mass[p] * (v[p, c] - v_old[e, c]) / h - other
+        return n_sub

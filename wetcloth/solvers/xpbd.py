@@ -213,6 +213,8 @@ class SmallStepsXPBD(Solver):
 
     # -- the step -----------------------------------------------------------------------------
     def _step(self, state, control, dt: float) -> None:
+        if self.compiled:
+            return self._step_compiled(state, control, dt)
         m = self.model
         n_sub = self.substeps
         h = dt / n_sub
@@ -309,6 +311,96 @@ class SmallStepsXPBD(Solver):
         self.finish_positions(state)
         if len(pin):
             self.store_pinch_forces(state, reaction)
+
+    def _step_compiled(self, state, control, dt: float) -> None:
+        """The step of :meth:`_step` with its substeps in one compiled loop (kernels.substeps), left
+        only where the pockets are relabelled and measured (AirPockets.update, in NumPy/SciPy)."""
+        m = self.model
+        n_sub = self.substeps
+        h = dt / n_sub
+        x, v = state.x, state.v
+        x0 = x.copy()
+        N = m.n_points
+        pin = self.pinned
+        d, n = self.contact_geometry(state)
+        if not self.contact:
+            d, n = np.full(N, np.inf), np.zeros((N, 3))
+        finite = np.isfinite(d)
+        c = self._constants(h)
+        if self.contact:
+            reach = m.spacing_m + 2.0 * dt * np.sqrt(np.einsum("ij,ij->i", v, v)) + 2.0 * dt * dt * self.g_norm
+            cand = np.flatnonzero(finite & self.free & (d < reach))
+        else:
+            cand = np.zeros(0, np.int64)
+        c_d, c_n, c_x0 = d[cand], np.ascontiguousarray(n[cand]), np.ascontiguousarray(x0[cand])
+        air = self.forces.air
+        grip = self.forces.grip
+        x_prev = np.empty_like(x)
+        dk = d.copy()  # the gaps at the substep start (x = x0)
+        f = np.empty_like(x)
+        f_air = np.zeros_like(x)
+        fc = np.zeros_like(x)
+        reaction = np.zeros((len(pin), 3))
+        counters = np.zeros(1, np.int64)
+        heights = np.asarray(state.pinch_height_m, float).copy()
+        si, sj, rest, k_s, c_s = self.sweep
+        st = self.st if self.bending else np.zeros((0, 3), np.int64)
+        st_w = self.st_w if self.bending else np.zeros(0)
+        lam_bend = self.lam_bend if self.bending else np.zeros((0, 3))
+        kb = self.kb if self.bending else 1.0
+        if grip is not None:
+            gp, g_owner, g_k, g_base, g_start, g_dir = grip.points, grip.owner, grip.k, grip.base, grip.start, grip.dirs
+        else:
+            gp, g_owner, g_k = np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+            g_base, g_start, g_dir = np.zeros((0, 3)), np.zeros(max(len(heights), 1)), np.zeros((max(len(heights), 1), 3))
+        empty_pockets = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0), x0, np.zeros(0),
+                         np.zeros(0, np.bool_), np.zeros(0))
+        pockets = empty_pockets
+        P_o = m.atmospheric_pressure_pa
+        k = 0
+        self.last_contacts = 0
+        while k < n_sub:
+            self._air_age += h  # substep k starts
+            if air is not None:
+                # Relabel and carry the air over (its leak over the time since the last update).
+                state.pinch_height_m = heights.copy()
+                air.update(state, x, dk, n, self._air_age)
+                self._air_age = 0.0
+                boyle = (air.stiffness > 0) & np.asarray(state.pocket_sealed)
+                pockets = (air.grad_point, air.grad_label, np.ascontiguousarray(air.grad),
+                           np.asarray(state.pocket_volume_m3, float).copy(), x.copy(),
+                           np.asarray(state.pocket_air_pa_m3, float), boyle,
+                           np.asarray(state.pocket_pressure_pa, float) - P_o)
+            k_next = kernels.substeps(
+                k, n_sub, AIR_EVERY, h, float(state.t_s),
+                x, v, x_prev, x0, d, n, finite, self.mass, self.inv_mass, c["gravity"], c["drag_keep"], c["adh_t"],
+                m.capillary_range_m, dk, f, state.touching, m.touch_gap_m, m.lift_gap_m, self.contact, air is not None,
+                heights, float(control.pull_height_m), float(control.pull_speed_m_s), m.pull_delay_s,
+                self.pinch_start, pin, self.pinned_owner, self.pinned_base, self.pinned_dir,
+                si, sj, rest, k_s, c_s, self.ratio, self.lam_flat, self.bending, st, st_w, kb, lam_bend,
+                self.iterations, gp, g_owner, g_k, g_base, g_start, g_dir, *pockets, P_o,
+                cand, c_d, c_n, c_x0, c["clamp"], m.friction_static, m.friction_kinetic,
+                f_air, fc, reaction, counters)
+            self._air_age += h * (k_next - k - 1)  # the substeps started inside the loop
+            k = k_next
+        state.pinch_height_m = heights
+        self.last_contacts = int(counters[0])
+        self.last_iterations = n_sub * self.iterations
+        self.finish_positions(state)
+        if len(pin):
+            self.store_pinch_forces(state, reaction)
+
+    def _constants(self, h: float) -> dict:
+        """The per-point constants of a step: gravity, drag's factor per substep, adhesion's peak
+        traction times area, friction's film load."""
+        m = self.model
+        N = m.n_points
+        clamp = getattr(self.forces, "film_clamp_n", None)
+        return dict(
+            gravity=np.asarray(m.gravity_m_s2, float),
+            drag_keep=self.mass / (self.mass + h * np.asarray(m.drag_n_s_m)) if m.has("drag") else np.ones(N),
+            adh_t=(m.adhesion_pa * np.asarray(m.area_m2) if m.has("adhesion") and self.contact else np.zeros(N)),
+            clamp=np.zeros(N) if clamp is None else np.asarray(clamp, float))
 
     def _predict(self, x, v, x_prev, x0, d, n, finite, gravity, drag_keep, adh_t, h, dk, f) -> None:
         m = self.model
