@@ -30,6 +30,52 @@ def _ledger(state) -> float:
     return state.air_trapped_pa_m3 + state.air_entered_pa_m3 - state.air_vented_pa_m3
 
 
+# -- the lifted area --------------------------------------------------------------------------------------
+
+def _cloth_over_table(resolution, gap_of_uv):
+    """A flat 30 cm cloth on the table with its gap set to ``gap_of_uv(u, v)`` (u, v in [0, 1])."""
+    sim = make_sim(None, cloth__resolution=resolution)
+    m, st = sim.model, sim.state
+    d, n = m.collider.query(st.x)
+    s = np.linspace(0.0, 1.0, resolution)
+    v, u = np.meshgrid(s, s, indexing="ij")
+    st.x = st.x + (gap_of_uv(u.ravel(), v.ravel()) - d)[:, None] * n
+    return m, st
+
+
+@pytest.mark.parametrize("resolution", [11, 20, 37])
+def test_lifted_area_is_exact_for_a_linear_gap(resolution):
+    """The lifted area interpolates the gap linearly over each triangle: for a gap rising linearly
+    across the cloth, the area off the table by more than the lift gap is exactly the cloth's width
+    times the length past the contour (relative 1e-9), on any grid and wherever the contour falls."""
+    L = 0.3
+    slope = 0.01  # the gap rises 1 cm across the cloth
+    m, st = _cloth_over_table(resolution, lambda u, v: slope * (u - 0.37))
+    u_contour = 0.37 + m.lift_gap_m / slope
+    assert observables.lifted_area_m2(m, st) == pytest.approx(L * L * (1.0 - u_contour), rel=1e-9)
+    assert observables.contact_area_m2(m, st) == pytest.approx(L * L * u_contour, rel=1e-9)
+
+
+def test_lifted_area_of_a_cone_converges_with_the_grid():
+    """A conical tent, gap H (1 - r / R): the area off the table by more than the lift gap tau is the
+    disk of radius R (1 - tau / H). The error falls every time the grid is refined, to under 1% at
+    81 x 81 (measured: 20, 6.2, 2.7 and 0.25% at 11, 21, 41 and 81; counting the cells of the points
+    past the lift gap, the measure this replaced, gives -24, -11, -1.9 and +1.0%)."""
+    H, R = 0.05, 0.06
+
+    def cone(u, v):
+        r = 0.3 * np.hypot(u - 0.5, v - 0.5)
+        return np.maximum(H * (1.0 - r / R), -1e-3)
+
+    errors = []
+    for n in (11, 21, 41, 81):
+        m, st = _cloth_over_table(n, cone)
+        exact = math.pi * (R * (1.0 - m.lift_gap_m / H)) ** 2
+        errors.append(abs(observables.lifted_area_m2(m, st) / exact - 1.0))
+    assert errors[-1] < 0.01
+    assert errors[3] < errors[2] < errors[1] < errors[0]
+
+
 # -- the work of adhesion ------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("contact_angle_deg", [0.0, 60.0])

@@ -34,14 +34,41 @@ def total_energy_j(model, state, springs: Springs | None = None) -> float:
         model.mass_kg, model.gravity_m_s2, state.x)
 
 
+def lifted_area_m2(model, state) -> float:
+    """Rest area of the cloth off the object by more than ``contact.lift_gap_m``.
+
+    The gap is interpolated linearly over each triangle and the part of the triangle above the
+    threshold is measured exactly, so the area moves smoothly as a rim peels rather than a
+    whole cell at a time (a rim point flickering between touching and lifted, or a grid twice
+    as fine, changes it by a sliver, not by its cell). Without contact all of it counts.
+    """
+    total = float(model.area_m2.sum())
+    if not model.has("contact"):
+        return total
+    d, _ = model.collider.query(state.x)
+    f = d[model.triangles] - model.lift_gap_m  # (T, 3) each corner's gap above the threshold
+    above = f > 0.0
+    k = above.sum(axis=1)
+    frac = (k == 3).astype(float)
+    for c in range(3):
+        fa, fb, fc = f[:, c], f[:, (c + 1) % 3], f[:, (c + 2) % 3]
+        # the corner alone on its side cuts off the triangle of sides fa / (fa - fb), fa / (fa - fc)
+        corner = fa * fa / np.where((k == 1) & above[:, c] | (k == 2) & ~above[:, c], (fa - fb) * (fa - fc), 1.0)
+        frac = np.where((k == 1) & above[:, c], corner, frac)
+        frac = np.where((k == 2) & ~above[:, c], 1.0 - corner, frac)
+    return float((_triangle_rest_area_m2(model) * frac).sum())
+
+
 def contact_area_m2(model, state) -> float:
+    """Rest area of the cloth within ``contact.lift_gap_m`` of the object: the rest of :func:`lifted_area_m2`."""
     if not model.has("contact"):
         return 0.0
-    return float(model.area_m2[state.touching].sum())
+    return float(model.area_m2.sum()) - lifted_area_m2(model, state)
 
 
-def lifted_area_m2(model, state) -> float:
-    return float(model.area_m2.sum()) - contact_area_m2(model, state)
+def _triangle_rest_area_m2(model) -> np.ndarray:
+    """The grid's triangles share the cloth's rest area equally (two to a square cell)."""
+    return np.full(len(model.triangles), float(model.area_m2.sum()) / len(model.triangles))
 
 
 def pull_height_m(model, state) -> float:
