@@ -159,7 +159,7 @@ if AVAILABLE:
                  pinch_height, pull_height, pull_speed, pull_delay, pinch_start, pin, pin_owner, pin_base, pin_dir,
                  si, sj, rest, k_spring, c_spring, ratio, lam, bending, st, st_w, kb, lam_bend, iterations,
                  gp, g_owner, g_k, g_base, g_start, g_dir,
-                 pt, lab, grad, V_ref, x_ref, K_air, boyle, q_now, P_o,
+                 pt, lab, grad, V_ref, x_ref, K_air, boyle, q_now, P_o, p_entry,
                  cand, c_d, c_n, c_x0, clamp, mu_s, mu_k,
                  f_air, fc, reaction, counters):
         """Substeps k_start, k_start + 1, ... of SmallStepsXPBD._step (the NumPy path there is the
@@ -235,6 +235,7 @@ if AVAILABLE:
                         den = Vs + cc * P_o + disc
                         if den > 0.0:
                             q[a] = 2.0 * (K_air[a] - P_o * Vs) / max(den, 1e-300)
+                        q[a] = min(max(q[a], -p_entry), p_entry)  # the rim's valve (inf: none)
                 for p in range(N):
                     f_air[p, 0] = 0.0
                     f_air[p, 1] = 0.0

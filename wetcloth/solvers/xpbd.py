@@ -53,10 +53,10 @@ from . import _xpbd_kernels as kernels
 from .base import Solver
 
 
-# The pockets are relabelled and measured (AirPockets.update) every AIR_EVERY substeps and whenever a
+# The pockets are relabelled and measured (AirPockets.update) at the start of each step and whenever a
 # point touches or lifts; in between their volumes follow their gradients (exact over a plane while
-# the projected areas hold), which is all Boyle's law needs.
-AIR_EVERY = 4
+# the projected areas hold), which is all Boyle's law needs, and the rim's valve (the entry pressure)
+# bounds the pressure each substep as the update does.
 
 
 class _Family:
@@ -209,7 +209,9 @@ class SmallStepsXPBD(Solver):
         # c q^2 + (V* + c P_o) q + (P_o V* - K) = 0, the root with V* + c q > 0, written without cancellation.
         disc = np.sqrt(np.maximum((Vs - c * P_o) ** 2 + 4.0 * c * K, 0.0))
         q_imp = 2.0 * (K - P_o * Vs) / np.maximum(Vs + c * P_o + disc, 1e-300)
-        return np.where(boyle & (Vs + c * P_o + disc > 0), q_imp, q)
+        q = np.where(boyle & (Vs + c * P_o + disc > 0), q_imp, q)
+        p_entry = self.model.entry_pressure_pa  # the rim's capillary valve, as AirPockets.update applies it
+        return np.where(boyle, np.clip(q, -p_entry, p_entry), q) if np.isfinite(p_entry) else q
 
     # -- the step -----------------------------------------------------------------------------
     def _step(self, state, control, dt: float) -> None:
@@ -259,7 +261,7 @@ class SmallStepsXPBD(Solver):
             f_air = None
             if air is not None:
                 pt, lab, g = air.grad_point, air.grad_label, air.grad
-                if k % AIR_EVERY == 0 or changed:
+                if k == 0 or changed:
                     # Relabel and carry the air over (its leak over the time since the last update).
                     air.update(state, x_prev, dk, n, self._air_age)
                     self._air_age = 0.0
@@ -372,13 +374,13 @@ class SmallStepsXPBD(Solver):
                            np.asarray(state.pocket_air_pa_m3, float), boyle,
                            np.asarray(state.pocket_pressure_pa, float) - P_o)
             k_next = kernels.substeps(
-                k, n_sub, AIR_EVERY, h, float(state.t_s),
+                k, n_sub, n_sub, h, float(state.t_s),
                 x, v, x_prev, x0, d, n, finite, self.mass, self.inv_mass, c["gravity"], c["drag_keep"], c["adh_t"],
                 m.capillary_range_m, dk, f, state.touching, m.touch_gap_m, m.lift_gap_m, self.contact, air is not None,
                 heights, float(control.pull_height_m), float(control.pull_speed_m_s), m.pull_delay_s,
                 self.pinch_start, pin, self.pinned_owner, self.pinned_base, self.pinned_dir,
                 si, sj, rest, k_s, c_s, self.ratio, self.lam_flat, self.bending, st, st_w, kb, lam_bend,
-                self.iterations, gp, g_owner, g_k, g_base, g_start, g_dir, *pockets, P_o,
+                self.iterations, gp, g_owner, g_k, g_base, g_start, g_dir, *pockets, P_o, m.entry_pressure_pa,
                 cand, c_d, c_n, c_x0, c["clamp"], m.friction_static, m.friction_kinetic,
                 f_air, fc, reaction, counters)
             self._air_age += h * (k_next - k - 1)  # the substeps started inside the loop
