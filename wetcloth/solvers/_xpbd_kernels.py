@@ -3,8 +3,12 @@
 The profile of the NumPy sweep (eight strided families of about 1,200 springs
 each at 50 x 50, some twenty array operations per family) is per-call overhead:
 ~160 NumPy calls per pass for ~10,000 springs of a few flops each. The same
-sweep as one compiled loop visits the springs in the same order. Without numba
-installed, xpbd.py falls back to the NumPy sweep (same results up to rounding).
+sweep as one compiled loop visits the springs in the same order. ``substeps``
+then runs a step's substeps whole (prediction, pressure, sweeps, grip, contact,
+the pull's reaction), so that a substep pays no NumPy call at all; it hands back
+to Python only where the pockets must be relabelled (SciPy's connected
+components). Without numba installed, xpbd.py runs the same step in NumPy
+(same results up to rounding, tested).
 """
 
 from __future__ import annotations

@@ -41,6 +41,19 @@ The pull is the pinched points' reaction in the step's last substep: their mass
 times acceleration minus gravity, pressure, adhesion and the constraints' forces
 on them (each constraint's correction over h^2: XPBD's impulses conserve
 momentum, so this is the force that holds the cloth).
+
+With numba the substeps run in one compiled loop (:func:`_xpbd_kernels.substeps`),
+the NumPy path below being its reference; the pockets are relabelled in NumPy/SciPy
+at each step's start and wherever a point touches or lifts.
+
+Its limit (measured, README): the suction of a sealed pocket accelerates a light
+cloth at thousands of g (5 kPa on 0.13 kg/m^2 moves a point 2.7 cm in a substep of
+1/1200 s, whatever the grid), and one Gauss-Seidel pass carries a correction only a
+spring or two from the fingertip, so at its default the tent's pull is well below
+the implicit integrator's. Solving each pocket's Boyle law against the points'
+inertia alone (below) biases its suction low, which keeps the tent sealed and about
+the right size; carrying the full pressure from one substep to the next removed
+the bias but let the tent narrow to a spike and vent at 30 x 30 (tried, reverted).
 """
 
 from __future__ import annotations
