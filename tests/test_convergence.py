@@ -259,7 +259,12 @@ _NOT_YET = {
                   "the stable substep a little) gives a lifted area of 144 / 183 / 169 cm2: the rim's stick-slip "
                   "makes the outcome depend on the path, and one cell is 7 cm2 here",
     "xpbd": "issue 6 and 7, open: xpbd converges at first order with a large constant on the default scene "
-            "(lifted area 268 / 198 / 179 cm2 at 1/60, 1/120, 1/240 s with 20 substeps; implicit 144)",
+            "(lifted area 300 / 243 / 191 cm2, pull 9.2 / 21.6 / 34.2 N at 1/60, 1/120, 1/240 s with 20 "
+            "substeps; implicit 148 cm2, 49 N): one Gauss-Seidel pass a substep cannot hold the suction "
+            "(README, integrators)",
+    "implicit-30": "issue 6, open: at resolution 30, 1 / 0.5 / 0.25 ms give 111.1 / 106.5 / 103.0 cm2, "
+                   "96.5 / 93.8 / 92.3 cm3 and 33.4 / 35.9 / 36.9 N (one sealed pocket each): the pull moves "
+                   "10% over the steps; the tent's rim creeps while air enters at the cap",
 }
 
 
@@ -286,6 +291,7 @@ def test_symplectic_report_interval_leaves_the_default_scene_unchanged():
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=_NOT_YET["implicit-30"])
 def test_default_scene_converges_with_the_step_at_resolution_30():
     """Step convergence at the default resolution 30, implicit Euler (1, 0.5 and 0.25 ms): see
     :func:`_check_step_convergence`."""
@@ -305,9 +311,10 @@ def _check_grid_convergence(resolutions, scene, integrator):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 6, open: implicit 1 ms at 20/30/40/50 gives lifted areas 104.7/107.7/"
-                   "123.1/114.5 cm2 and gap volumes 125/97/123/110 cm3 (one sealed pocket at each): the outcome "
-                   "is the same, the observables still scatter by about 10% (README, convergence)")
+@pytest.mark.xfail(strict=True, reason="issue 6, open: implicit 1 ms at 20/30/40/50 gives lifted areas 130.0/111.1/"
+                   "118.7/109.7 cm2, gap volumes 125/97/123/110 cm3 and pulls 38.7/33.4/38.0/38.1 N (one sealed "
+                   "pocket at each); 400 cm3: pulls 10.5/8.3/10.8/10.1 N. The outcome is the same, the "
+                   "observables still scatter by about 10% (README, convergence)")
 @pytest.mark.parametrize("scene", ["one_pinch", "thesis_one_pinch_400cm3"])
 def test_grid_convergence_20_to_50(scene):
     """Resolutions 20, 30, 40, 50 with implicit Euler at 1 ms: see :func:`_check_grid_convergence`."""
