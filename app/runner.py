@@ -21,7 +21,7 @@ import numpy as np
 
 from wetcloth import Simulation, SceneError, build_model, list_scenes, load_scene
 from wetcloth.scene import parse_override
-from wetcloth.solvers import SOLVERS
+from wetcloth.solvers import SOLVERS, warm_up
 
 from .control import ControlChannel, ControlError, Setting
 from .colour import MODES
@@ -177,6 +177,10 @@ class SimulationRunner:
         self._thread: threading.Thread | None = None
         self.step_hook: Callable[[Simulation], None] | None = None  # tests: called after every step
         self.sim = self._build(self._overrides())
+        # Compile the integrators' kernels here, before any thread starts: numba's first compile
+        # (about 9 s after an install; cached on disk after) holds the interpreter, and would
+        # otherwise stall the server's first page and Ctrl-C.
+        warm_up()
         self._after_build()
         self._publish()
 
