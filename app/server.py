@@ -454,8 +454,6 @@ def serve(scene: str | None = None, overrides=None, *, host: str = "127.0.0.1", 
     warning = host_warning(host)
     if warning:
         print(warning, file=sys.stderr)
-    print("wetcloth app: starting (the first run after an install compiles the integrator: some seconds)",
-          file=sys.stderr, flush=True)
     try:
         app = App(scene, overrides, host=host, port=port)
     except OSError as e:

@@ -292,8 +292,10 @@ def test_python_m_starts_prints_the_url_and_ctrl_c_stops_cleanly():
     import sys
 
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    # A parallel test worker may ignore SIGINT, and a child inherits that: give it Ctrl-C back.
     p = subprocess.Popen([sys.executable, "-m", "wetcloth_app", "one_pinch", "--set", "cloth.resolution=6",
-                          "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                          "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         line = p.stdout.readline()  # blocks until the server is up
         assert "serving at http://127.0.0.1:" in line, line + p.stderr.read()

@@ -134,10 +134,12 @@ def _complete(path: Path) -> None:
 def test_interrupted_run_leaves_no_partial_file(tmp_path, sig):
     """A signal while the comparison figure is being drawn: exit 130, only whole files under final names."""
     out = tmp_path / "rec"
-    at = ",".join(f"{0.005 * k:.3f}" for k in range(1, 21))  # 40 panels: a drawing phase long enough to hit on a loaded machine
+    at = ",".join(f"{0.02 * k:.2f}" for k in range(1, 6))  # 10 panels: a drawing phase long enough to hit
     cmd = [sys.executable, "-m", "wetcloth.cli", "record", "one_pinch", *FAST, "--vary", "cloth.wetness=0.5,1",
            "--seconds", "0.1", "--at", at, "--out", str(out), "--workers", "1"]
-    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # A parallel test worker may ignore SIGINT, and a child inherits that: give it Ctrl-C back.
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60
     # summary.csv is written first of the three figures: from then on the parent is drawing.
     while not (out / "summary.csv").exists():

@@ -232,30 +232,13 @@ class SmallStepsXPBD(Solver):
             return self._step_compiled(state, control, dt)
         m = self.model
         n_sub = self.substeps
-        h = dt / n_sub
         x, v = state.x, state.v
-        x0 = x.copy()
         N = m.n_points
         pin = self.pinned
-        # The object is queried once per step; within it each point's gap follows the tangent
-        # plane at its nearest surface point, d + n . (x - x0) (one exact projection at the end).
-        d, n = self.contact_geometry(state)
-        if not self.contact:
-            d, n = np.full(N, np.inf), np.zeros((N, 3))
-        finite = np.isfinite(d)
+        h, x0, d, n, finite, c, cand, c_d, c_n, c_x0 = self._begin(state, dt)
         air = self.forces.air
         grip = getattr(self.forces, "grip", None)
-        clamp = getattr(self.forces, "film_clamp_n", None)
-        clamp = np.zeros(N) if clamp is None else np.asarray(clamp, float)
-        adh_t = (m.adhesion_pa * np.asarray(m.area_m2) if m.has("adhesion") and self.contact else np.zeros(N))
-        drag_keep = self.mass / (self.mass + h * np.asarray(m.drag_n_s_m)) if m.has("drag") else np.ones(N)
-        gravity = np.asarray(m.gravity_m_s2, float)
-        if self.contact:
-            reach = m.spacing_m + 2.0 * dt * np.sqrt(np.einsum("ij,ij->i", v, v)) + 2.0 * dt * dt * self.g_norm
-            cand = np.flatnonzero(finite & self.free & (d < reach))
-        else:
-            cand = np.zeros(0, np.int64)
-        c_d, c_n, c_x0 = d[cand], np.ascontiguousarray(n[cand]), np.ascontiguousarray(x0[cand])
+        clamp, adh_t, drag_keep, gravity = c["clamp"], c["adh_t"], c["drag_keep"], c["gravity"]
         x_prev = np.empty_like(x)
         dk = np.empty(N)
         f = np.empty_like(x)
@@ -332,22 +315,9 @@ class SmallStepsXPBD(Solver):
         only where the pockets are relabelled and measured (AirPockets.update, in NumPy/SciPy)."""
         m = self.model
         n_sub = self.substeps
-        h = dt / n_sub
         x, v = state.x, state.v
-        x0 = x.copy()
-        N = m.n_points
         pin = self.pinned
-        d, n = self.contact_geometry(state)
-        if not self.contact:
-            d, n = np.full(N, np.inf), np.zeros((N, 3))
-        finite = np.isfinite(d)
-        c = self._constants(h)
-        if self.contact:
-            reach = m.spacing_m + 2.0 * dt * np.sqrt(np.einsum("ij,ij->i", v, v)) + 2.0 * dt * dt * self.g_norm
-            cand = np.flatnonzero(finite & self.free & (d < reach))
-        else:
-            cand = np.zeros(0, np.int64)
-        c_d, c_n, c_x0 = d[cand], np.ascontiguousarray(n[cand]), np.ascontiguousarray(x0[cand])
+        h, x0, d, n, finite, c, cand, c_d, c_n, c_x0 = self._begin(state, dt)
         air = self.forces.air
         grip = self.forces.grip
         x_prev = np.empty_like(x)
@@ -404,6 +374,28 @@ class SmallStepsXPBD(Solver):
         self.finish_positions(state)
         if len(pin):
             self.store_pinch_forces(state, reaction)
+
+    def _begin(self, state, dt: float):
+        """A step's start, shared by both paths: the substep h, the start positions, the object's
+        gaps and normals (queried once: within the step each point's gap follows the tangent plane
+        at its nearest surface point, d + n . (x - x0), with one exact projection at the end), the
+        per-point constants, and the contact candidates with their planes."""
+        m = self.model
+        N = m.n_points
+        h = dt / self.substeps
+        x0 = state.x.copy()
+        d, n = self.contact_geometry(state)
+        if not self.contact:
+            d, n = np.full(N, np.inf), np.zeros((N, 3))
+        finite = np.isfinite(d)
+        if self.contact:
+            v = state.v
+            reach = m.spacing_m + 2.0 * dt * np.sqrt(np.einsum("ij,ij->i", v, v)) + 2.0 * dt * dt * self.g_norm
+            cand = np.flatnonzero(finite & self.free & (d < reach))
+        else:
+            cand = np.zeros(0, np.int64)
+        return (h, x0, d, n, finite, self._constants(h), cand, d[cand], np.ascontiguousarray(n[cand]),
+                np.ascontiguousarray(x0[cand]))
 
     def _constants(self, h: float) -> dict:
         """The per-point constants of a step: gravity, drag's factor per substep, adhesion's peak
