@@ -3,7 +3,7 @@
 ``python -m wetcloth_app.measure_cost [--integrator NAME ...] [--resolutions 12,16,20] [--seconds 0.3]``
 prints a table (default scene one_pinch, pulled as in the app). A cost below 1 s
 per simulated s means the app holds real time at that resolution on this
-machine; the app's default resolution is the largest such one (README, "App").
+machine; the app starts at the scene files' own resolution, 30, where xpbd holds it (README, "App").
 """
 
 from __future__ import annotations

@@ -36,16 +36,18 @@ MAX_LAG_S = 0.1  # behind real time by more than this: run in slow motion rather
 # The resolutions offered; the app starts at DEFAULT_RESOLUTION unless the scene
 # or --set cloth.resolution says otherwise (measured, see README "App").
 RESOLUTIONS = (10, 12, 16, 20, 25, 30, 40, 50)
-# The largest resolution at which the default integrator (xpbd) held real time headless on the
-# 2-core development machine: 0.98 s per simulated s at 20, 1.20 at 25, means of three runs
-# (README, "App").
-DEFAULT_RESOLUTION = 20
+# The default scene's own resolution: since xpbd's substeps run in one compiled loop it holds
+# real time there with room to spare (0.23 s per simulated s headless), and in headless Chromium
+# the app sends 28.5 mesh frames/s at 1.00x real time with a 118 ms slider-to-readout latency,
+# as at 20 (README, "App"). Before, 20 was the largest that held real time.
+DEFAULT_RESOLUTION = 30
 # Wall seconds per simulated second of the default scene, per integrator and resolution,
 # measured with `python -m wetcloth_app.measure_cost` on the 2-core development machine
 # (mean of two runs, 01:34 and 01:43 UTC, the machine shared with other work at a load of
-# 4 to 12): shown beside the resolution choice.
+# 4 to 12; xpbd again at 05:12 UTC, one core free, after its substeps went into one compiled
+# loop): shown beside the resolution choice.
 MEASURED_COST_S_PER_S: dict[str, dict[int, float]] = {
-    "xpbd": {10: 0.70, 12: 0.89, 16: 0.94, 20: 0.95, 25: 1.15, 30: 1.42, 40: 1.96, 50: 2.33},
+    "xpbd": {10: 0.09, 12: 0.07, 16: 0.14, 20: 0.13, 25: 0.17, 30: 0.23, 40: 0.38, 50: 0.53},
     "projective": {10: 1.36, 12: 1.44, 16: 1.67, 20: 2.27, 25: 2.74, 30: 3.62, 40: 4.39, 50: 9.74},
     "implicit": {10: 5.4, 12: 4.7, 16: 9.5, 20: 17.1},
     "symplectic": {10: 24.9, 12: 31.5, 16: 50.7, 20: 72.0},
