@@ -52,11 +52,12 @@ def lifted_area_m2(model, state) -> float:
     frac = (k == 3).astype(float)
     for c in range(3):
         fa, fb, fc = f[:, c], f[:, (c + 1) % 3], f[:, (c + 2) % 3]
+        alone_above, alone_below = (k == 1) & above[:, c], (k == 2) & ~above[:, c]
         # the corner alone on its side cuts off the triangle of sides fa / (fa - fb), fa / (fa - fc)
-        corner = fa * fa / np.where((k == 1) & above[:, c] | (k == 2) & ~above[:, c], (fa - fb) * (fa - fc), 1.0)
-        frac = np.where((k == 1) & above[:, c], corner, frac)
-        frac = np.where((k == 2) & ~above[:, c], 1.0 - corner, frac)
-    return float((_triangle_rest_area_m2(model) * frac).sum())
+        corner = fa * fa / np.where(alone_above | alone_below, (fa - fb) * (fa - fc), 1.0)
+        frac = np.where(alone_above, corner, np.where(alone_below, 1.0 - corner, frac))
+    # the grid's triangles share the cloth's rest area equally (two to a square cell)
+    return total * float(frac.sum()) / len(model.triangles)
 
 
 def contact_area_m2(model, state) -> float:
@@ -64,11 +65,6 @@ def contact_area_m2(model, state) -> float:
     if not model.has("contact"):
         return 0.0
     return float(model.area_m2.sum()) - lifted_area_m2(model, state)
-
-
-def _triangle_rest_area_m2(model) -> np.ndarray:
-    """The grid's triangles share the cloth's rest area equally (two to a square cell)."""
-    return np.full(len(model.triangles), float(model.area_m2.sum()) / len(model.triangles))
 
 
 def pull_height_m(model, state) -> float:
@@ -133,6 +129,7 @@ def summary(model, state) -> dict:
     """The fields of ``wetcloth run``'s JSON line and time series (SI units, areas in cm^2)."""
     finite = is_finite(state)
     h = heights_m(model, state) if finite else np.array([np.nan])
+    lifted = lifted_area_m2(model, state)  # one collider query for both areas
     out = {
         "t_s": state.t_s,
         "steps": state.steps,
@@ -143,8 +140,8 @@ def summary(model, state) -> dict:
         "kinetic_energy_j": kinetic_energy_j(model, state) if finite else None,
         "min_height_m": float(h.min()) if finite else None,
         "max_height_m": float(h.max()) if finite else None,
-        "lifted_area_cm2": lifted_area_m2(model, state) * 1e4,
-        "contact_area_cm2": contact_area_m2(model, state) * 1e4,
+        "lifted_area_cm2": lifted * 1e4,
+        "contact_area_cm2": (float(model.area_m2.sum()) - lifted if model.has("contact") else 0.0) * 1e4,
         "pull_height_m": pull_height_m(model, state),
         "pull_force_n": pull_force_n(model, state) if finite else None,
         "max_stretch_pct": max_stretch(model, state) * 100 if finite else None,

@@ -157,7 +157,7 @@ if AVAILABLE:
         return hits
 
     @_jit
-    def substeps(k_start, n_sub, air_every, h, t0_s,
+    def substeps(k_start, n_sub, h, t0_s,
                  x, v, x_prev, x0, d, n, finite, mass, inv_mass, gravity, drag_keep, adh_t, adh_range, dk, f,
                  touching, touch_gap, lift_gap, contact, has_air,
                  pinch_height, pull_height, pull_speed, pull_delay, pinch_start, pin, pin_owner, pin_base, pin_dir,
@@ -168,8 +168,8 @@ if AVAILABLE:
                  f_air, fc, reaction, counters):
         """Substeps k_start, k_start + 1, ... of SmallStepsXPBD._step (the NumPy path there is the
         reference; the same operations in the same order), until the pockets need an update: at the
-        start of a substep k > k_start whose index is a multiple of ``air_every`` or where a point
-        touched or lifted (the flags are updated). Returns that k, or n_sub. ``counters[0]`` keeps
+        start of a substep k > k_start where a point touched or lifted (the flags are updated).
+        Returns that k, or n_sub. ``counters[0]`` keeps
         the largest number of contacts in a substep."""
         N = x.shape[0]
         M = V_ref.shape[0]
@@ -197,7 +197,7 @@ if AVAILABLE:
                         if new != touching[p]:
                             touching[p] = new
                             changed = True
-                if has_air and (k % air_every == 0 or changed):
+                if has_air and changed:
                     return k
             # The pinches move towards their target at the bounded speed.
             t = t0_s + k * h

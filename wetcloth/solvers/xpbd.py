@@ -338,9 +338,8 @@ class SmallStepsXPBD(Solver):
         else:
             gp, g_owner, g_k = np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
             g_base, g_start, g_dir = np.zeros((0, 3)), np.zeros(max(len(heights), 1)), np.zeros((max(len(heights), 1), 3))
-        empty_pockets = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0), x0, np.zeros(0),
-                         np.zeros(0, np.bool_), np.zeros(0))
-        pockets = empty_pockets
+        pockets = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0), x0, np.zeros(0),
+                   np.zeros(0, np.bool_), np.zeros(0))  # none, until the air is updated
         P_o = m.atmospheric_pressure_pa
         k = 0
         self.last_contacts = 0
@@ -348,7 +347,6 @@ class SmallStepsXPBD(Solver):
             self._air_age += h  # substep k starts
             if air is not None:
                 # Relabel and carry the air over (its leak over the time since the last update).
-                state.pinch_height_m = heights.copy()
                 air.update(state, x, dk, n, self._air_age)
                 self._air_age = 0.0
                 boyle = (air.stiffness > 0) & np.asarray(state.pocket_sealed)
@@ -357,7 +355,7 @@ class SmallStepsXPBD(Solver):
                            np.asarray(state.pocket_air_pa_m3, float), boyle,
                            np.asarray(state.pocket_pressure_pa, float) - P_o)
             k_next = kernels.substeps(
-                k, n_sub, n_sub, h, float(state.t_s),
+                k, n_sub, h, float(state.t_s),
                 x, v, x_prev, x0, d, n, finite, self.mass, self.inv_mass, c["gravity"], c["drag_keep"], c["adh_t"],
                 m.capillary_range_m, dk, f, state.touching, m.touch_gap_m, m.lift_gap_m, self.contact, air is not None,
                 heights, float(control.pull_height_m), float(control.pull_speed_m_s), m.pull_delay_s,
