@@ -3,6 +3,7 @@
     python benchmarks/convergence.py                      # resolutions 20..50, then steps at 30
     python benchmarks/convergence.py --resolutions 20 30 --steps 1 0.5 --integrators implicit
     python benchmarks/convergence.py --json               # one JSON object per line
+    python benchmarks/convergence.py --at 1.0             # also at 1 s, the end of the default scene's pull
 
 Each run is ``wetcloth run SCENE --seconds 1.5`` with one override changed; the table gives the
 lifted area, gap volume, pull force, sealed pockets and pocket pressure at 1.5 s, and the change
@@ -22,18 +23,23 @@ SCENES = ("one_pinch", "thesis_one_pinch_400cm3")
 FIELDS = ("lifted_area_cm2", "gap_volume_cm3", "pull_force_n")
 
 
-def run(job: tuple[str, dict, float]) -> dict:
+def run(job: tuple[str, dict, float, tuple[float, ...]]) -> list[dict]:
+    """One run, summarised at each instant of ``times`` (seconds, ascending, the last the run's end)."""
     from wetcloth import Simulation
 
-    scene, overrides, seconds = job
+    scene, overrides, seconds, times = job
     sim = Simulation.from_scene(scene, overrides)
     t0 = time.perf_counter()
-    sim.advance(seconds, record=False)
-    s = sim.summary()
-    return {"scene": scene, **{k.split(".")[-1]: v for k, v in overrides.items()}, "integrator": sim.model.integrator,
-            "dt_s": sim.model.dt_s, **{k: s[k] for k in FIELDS},
-            "sealed_pockets": s["sealed_pockets"], "pocket_pressure_pa": s["pocket_pressure_pa"],
-            "max_stretch_pct": s["max_stretch_pct"], "finite": s["finite"], "wall_s": time.perf_counter() - t0}
+    out = []
+    for t in times:
+        sim.advance(t - sim.state.t_s, record=False)
+        s = sim.summary()
+        out.append({"scene": scene, **{k.split(".")[-1]: v for k, v in overrides.items()},
+                    "integrator": sim.model.integrator, "dt_s": sim.model.dt_s, "t_s": t, **{k: s[k] for k in FIELDS},
+                    "sealed_pockets": s["sealed_pockets"], "pocket_pressure_pa": s["pocket_pressure_pa"],
+                    "max_stretch_pct": s["max_stretch_pct"], "finite": s["finite"],
+                    "wall_s": time.perf_counter() - t0})
+    return out
 
 
 def change_pct(a: dict, b: dict) -> str:
@@ -53,6 +59,8 @@ def main(argv=None) -> int:
     ap.add_argument("--integrators", nargs="*", default=None, help="default: the scene's default integrator")
     ap.add_argument("--scenes", nargs="*", default=list(SCENES))
     ap.add_argument("--seconds", type=float, default=1.5)
+    ap.add_argument("--at", type=float, nargs="*", default=[],
+                    help="earlier instants (s) to report too, e.g. 1.0: the end of the default scene's pull")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
@@ -61,35 +69,44 @@ def main(argv=None) -> int:
     from wetcloth.scene import SCHEMA
 
     integrators = a.integrators or [SCHEMA["solver"]["integrator"].default]
+    bad = [t for t in a.at if not 0.0 < t < a.seconds]
+    if bad:
+        ap.error(f"--at {bad[0]!r}: every instant must lie between 0 and --seconds = {a.seconds!r}")
+    times = tuple(sorted(set(a.at))) + (a.seconds,)
     jobs, groups = [], []
     for scene in a.scenes:
         for integ in integrators:
-            g = [(scene, {"solver.integrator": integ, "cloth.resolution": n}, a.seconds) for n in a.resolutions]
+            g = [(scene, {"solver.integrator": integ, "cloth.resolution": n}, a.seconds, times) for n in a.resolutions]
             groups.append(("resolution", scene, integ, len(jobs), len(g)))
             jobs += g
     for integ in integrators:
         g = [("one_pinch", {"solver.integrator": integ, "cloth.resolution": a.step_resolution,
-                            "solver.dt_s": DEFAULT_DT_S[integ] * f}, a.seconds) for f in a.steps]
+                            "solver.dt_s": DEFAULT_DT_S[integ] * f}, a.seconds, times) for f in a.steps]
         groups.append(("step", "one_pinch", integ, len(jobs), len(g)))
         jobs += g
     with ProcessPoolExecutor(max(1, a.workers)) as ex:
         results = list(ex.map(run, jobs))
     if a.json:
-        for r in results:
-            print(json.dumps(r))
+        for run_rows in results:
+            for r in run_rows:
+                print(json.dumps(r))
         return 0
     for kind, scene, integ, start, count in groups:
-        rows = results[start:start + count]
-        print(f"\n{scene}, {integ}, {a.seconds:g} s, against the {kind}")
-        print("| resolution | step (ms) | lifted area (cm2) | gap volume (cm3) | pull force (N) | sealed pockets "
-              "| pocket pressure (kPa) | change (area / volume / force) |")
-        print("|---|---|---|---|---|---|---|---|")
-        for i, r in enumerate(rows):
-            ch = change_pct(rows[i - 1], r) if i else ""
-            print(f"| {r['resolution']} | {1e3 * r['dt_s']:.3g} | {r['lifted_area_cm2']:.1f} | {r['gap_volume_cm3']:.1f} | "
-                  f"{r['pull_force_n']:.2f} | {r['sealed_pockets']} | {r['pocket_pressure_pa'] / 1e3:.2f} | {ch} |")
+        for k, t in enumerate(times):
+            rows = [run_rows[k] for run_rows in results[start:start + count]]
+            print_table(rows, f"{scene}, {integ}, {t:g} s, against the {kind}")
     return 0
 
+
+def print_table(rows: list[dict], title: str) -> None:
+    print(f"\n{title}")
+    print("| resolution | step (ms) | lifted area (cm2) | gap volume (cm3) | pull force (N) | sealed pockets "
+          "| pocket pressure (kPa) | change (area / volume / force) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for i, r in enumerate(rows):
+        ch = change_pct(rows[i - 1], r) if i else ""
+        print(f"| {r['resolution']} | {1e3 * r['dt_s']:.3g} | {r['lifted_area_cm2']:.1f} | {r['gap_volume_cm3']:.1f} | "
+              f"{r['pull_force_n']:.2f} | {r['sealed_pockets']} | {r['pocket_pressure_pa'] / 1e3:.2f} | {ch} |")
 
 if __name__ == "__main__":
     sys.exit(main())
