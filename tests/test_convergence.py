@@ -314,7 +314,8 @@ def _check_grid_convergence(resolutions, scene, integrator):
 @pytest.mark.xfail(strict=True, reason="issue 6, open: implicit 1 ms at 20/30/40/50 gives lifted areas 130.0/111.1/"
                    "118.7/109.7 cm2, gap volumes 125/97/123/110 cm3 and pulls 38.7/33.4/38.0/38.1 N (one sealed "
                    "pocket at each); 400 cm3: pulls 10.5/8.3/10.8/10.1 N. The outcome is the same, the "
-                   "observables still scatter by about 10% (README, convergence)")
+                   "observables still scatter by about 10%, following the patch the fingertip carries whole "
+                   "(2.5/1.1/4.1/3.4 cm2 for pi r^2 = 3.1): the grip is next (README, convergence)")
 @pytest.mark.parametrize("scene", ["one_pinch", "thesis_one_pinch_400cm3"])
 def test_grid_convergence_20_to_50(scene):
     """Resolutions 20, 30, 40, 50 with implicit Euler at 1 ms: see :func:`_check_grid_convergence`."""
