@@ -163,3 +163,27 @@ def test_peer_without_pybullet_says_how_to_get_it(capsys, monkeypatch):
 ])
 def test_bad_flags_exit_2_with_one_line(capsys, argv, fragment):
     assert_user_error(*cli(capsys, *argv), fragment)
+
+
+def test_convergence_script_reports_each_instant(tmp_path):
+    """`benchmarks/convergence.py --at`: one row per run and instant, and a row at an earlier
+    instant is that run's state then (the same numbers as a run stopped there)."""
+    import subprocess
+    from pathlib import Path
+
+    from wetcloth import Simulation
+
+    script = Path(__file__).resolve().parent.parent / "benchmarks" / "convergence.py"
+    out = subprocess.run([sys.executable, str(script), "--scenes", "one_pinch", "--resolutions", "6", "8",
+                          "--steps", "1", "--step-resolution", "6", "--seconds", "0.1", "--at", "0.05",
+                          "--workers", "1", "--json"], capture_output=True, text=True, timeout=300, check=True).stdout
+    rows = json_lines(out)
+    assert [(r["resolution"], r["t_s"]) for r in rows] == [
+        (6, 0.05), (6, 0.1), (8, 0.05), (8, 0.1), (6, 0.05), (6, 0.1)]
+    sim = Simulation.from_scene("one_pinch", {"solver.integrator": rows[2]["integrator"], "cloth.resolution": 8})
+    sim.advance(0.05, record=False)
+    s = sim.summary()
+    for key in ("lifted_area_cm2", "gap_volume_cm3", "pull_force_n"):
+        assert rows[2][key] == s[key], key
+    bad = subprocess.run([sys.executable, str(script), "--seconds", "1", "--at", "2"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "--at 2.0" in bad.stderr and "Traceback" not in bad.stderr
