@@ -27,9 +27,11 @@ class Pinch:
     Points whose whole cell lies under the fingertip are held rigidly (kinematic);
     points whose cell it covers in part are held by a stiff zero-length spring to
     where the fingertip carries them, of stiffness ``pull.grip_stiffness_n_m``
-    times their covered area's share. So the pinch holds pi r^2 of cloth (the
-    square's area for ``shape = "square"``) whatever the grid, and the pull force
-    and the tent converge with resolution instead of following the spacing.
+    times their covered area's share. It is meant to hold pi r^2 of cloth (the
+    square's area for ``shape = "square"``) whatever the grid, but a share of a
+    few per cent already makes a spring far stiffer than the cloth, so every
+    point whose cell the disk touches is carried whole and the held patch still
+    jumps with the grid (README, convergence: what scatters the default scene).
     """
 
     uv: tuple[float, float]

@@ -103,8 +103,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "pull": {
         "points": Key("points", [[0.5, 0.5]], "pinch positions in cloth coordinates [u, v] in [0, 1]^2"),
-        "radius_m": _f(0.01, 0.0, 1.0, "radius of the fingertip: the pinch holds this much cloth (pi r^2) at any "
-                       "resolution, points wholly under it rigidly, points partly under it by its grip (0: the nearest points)"),
+        "radius_m": _f(0.01, 0.0, 1.0, "radius of the fingertip: points wholly under it are held rigidly, points "
+                       "partly under it by its grip, shared by covered area (0: the nearest points)"),
         "grip_stiffness_n_m": _f(1e5, 0.0, 1e9, "stiffness with which the fingertip holds the points it covers in part "
                                  "(shared by their covered areas)", lo_open=True),
         "shape": Key("str", "disk", "what radius_m measures: a disk, or a square of half-side radius_m", choices=("disk", "square")),
