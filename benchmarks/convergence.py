@@ -23,11 +23,11 @@ SCENES = ("one_pinch", "thesis_one_pinch_400cm3")
 FIELDS = ("lifted_area_cm2", "gap_volume_cm3", "pull_force_n")
 
 
-def run(job: tuple[str, dict, float, tuple[float, ...]]) -> list[dict]:
+def run(job: tuple[str, dict, tuple[float, ...]]) -> list[dict]:
     """One run, summarised at each instant of ``times`` (seconds, ascending, the last the run's end)."""
     from wetcloth import Simulation
 
-    scene, overrides, seconds, times = job
+    scene, overrides, times = job
     sim = Simulation.from_scene(scene, overrides)
     t0 = time.perf_counter()
     out = []
@@ -76,12 +76,12 @@ def main(argv=None) -> int:
     jobs, groups = [], []
     for scene in a.scenes:
         for integ in integrators:
-            g = [(scene, {"solver.integrator": integ, "cloth.resolution": n}, a.seconds, times) for n in a.resolutions]
+            g = [(scene, {"solver.integrator": integ, "cloth.resolution": n}, times) for n in a.resolutions]
             groups.append(("resolution", scene, integ, len(jobs), len(g)))
             jobs += g
     for integ in integrators:
         g = [("one_pinch", {"solver.integrator": integ, "cloth.resolution": a.step_resolution,
-                            "solver.dt_s": DEFAULT_DT_S[integ] * f}, a.seconds, times) for f in a.steps]
+                            "solver.dt_s": DEFAULT_DT_S[integ] * f}, times) for f in a.steps]
         groups.append(("step", "one_pinch", integ, len(jobs), len(g)))
         jobs += g
     with ProcessPoolExecutor(max(1, a.workers)) as ex:
@@ -107,6 +107,7 @@ def print_table(rows: list[dict], title: str) -> None:
         ch = change_pct(rows[i - 1], r) if i else ""
         print(f"| {r['resolution']} | {1e3 * r['dt_s']:.3g} | {r['lifted_area_cm2']:.1f} | {r['gap_volume_cm3']:.1f} | "
               f"{r['pull_force_n']:.2f} | {r['sealed_pockets']} | {r['pocket_pressure_pa'] / 1e3:.2f} | {ch} |")
+
 
 if __name__ == "__main__":
     sys.exit(main())

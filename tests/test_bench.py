@@ -165,7 +165,7 @@ def test_bad_flags_exit_2_with_one_line(capsys, argv, fragment):
     assert_user_error(*cli(capsys, *argv), fragment)
 
 
-def test_convergence_script_reports_each_instant(tmp_path):
+def test_convergence_script_reports_each_instant():
     """`benchmarks/convergence.py --at`: one row per run and instant, and a row at an earlier
     instant is that run's state then (the same numbers as a run stopped there)."""
     import subprocess
