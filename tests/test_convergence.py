@@ -86,9 +86,10 @@ def test_separating_a_flat_wet_patch_costs_the_work_of_adhesion(contact_angle_de
     size, n = 0.04, 5
     sim = make_sim(None, cloth__size_m=size, cloth__resolution=n, cloth__wetness=1.0, cloth__air_drag_kg_m2_s=0.0,
                    wet__contact_angle_deg=contact_angle_deg, pull__points=[[0.5, 0.5]], pull__shape="square",
-                   pull__radius_m=size / 2, pull__speed_m_s=0.01, pull__height_m=0.0, solver__integrator="implicit")
+                   pull__radius_m=size / 2, pull__grip="plate", pull__speed_m_s=0.01, pull__height_m=0.0,
+                   solver__integrator="implicit")
     m = sim.model
-    assert m.pinned.all()  # the whole patch is under the fingertip: lifted as one piece
+    assert m.pinned.all()  # the whole patch is under the plate: lifted as one piece
     lift = 1.5 * m.capillary_range_m  # past the cohesive range: fully separated
     sim.control.pull_height_m = lift
     work, h_prev = 0.0, sim.state.pinch_height_m.mean()
@@ -262,9 +263,10 @@ _NOT_YET = {
             "(lifted area 300 / 243 / 191 cm2, pull 9.2 / 21.6 / 34.2 N at 1/60, 1/120, 1/240 s with 20 "
             "substeps; implicit 148 cm2, 49 N): one Gauss-Seidel pass a substep cannot hold the suction "
             "(README, integrators)",
-    "implicit-30": "issue 6, open: at resolution 30, 1 / 0.5 / 0.25 ms give 111.1 / 106.5 / 103.0 cm2, "
-                   "96.5 / 93.8 / 92.3 cm3 and 33.4 / 35.9 / 36.9 N (one sealed pocket each): the pull moves "
-                   "10% over the steps; the tent's rim creeps while air enters at the cap",
+    "implicit-30": "issue 6, open: at resolution 30, 1 / 0.5 / 0.25 ms give 110.2 / 109.3 / 111.3 cm2, "
+                   "105.5 / 105.8 / 104.5 cm3 and 34.88 / 37.11 / 38.44 N at 1.5 s (one sealed pocket each): the "
+                   "pull moves 10% over the steps in the hold after the pull, as the rim creeps while air enters "
+                   "at the cap; at 1.0 s it agrees within 3.7% (the test below)",
 }
 
 
@@ -298,11 +300,19 @@ def test_default_scene_converges_with_the_step_at_resolution_30():
     _check_step_convergence(30, "implicit")
 
 
-def _check_grid_convergence(resolutions, scene, integrator):
+@pytest.mark.slow
+def test_default_scene_converges_with_the_step_at_the_end_of_the_pull():
+    """Resolution 30, implicit Euler at its default step (1 ms), half and a quarter of it, at 1.0 s
+    (the pinch reaches its height): lifted area, gap volume and pull force agree within 5%, and all
+    stay sealed or all vent."""
+    _agree([_default_scene_at(30, "implicit", f, seconds=1.0) for f in (1.0, 0.5, 0.25)], 0.05)
+
+
+def _check_grid_convergence(resolutions, scene, integrator, seconds=1.5):
     """Refining the grid converges: the change of lifted area, gap volume and pull force from the
     second finest to the finest grid is under 5%, and smaller than from the coarsest to the next (or
     under 1%, converged already); every grid keeps the same outcome (sealed or vented)."""
-    runs = [_default_scene_at(n, integrator, scene=scene) for n in resolutions]
+    runs = [_default_scene_at(n, integrator, scene=scene, seconds=seconds) for n in resolutions]
     assert len({r["sealed_pockets"] > 0 for r in runs}) == 1, [r["sealed_pockets"] for r in runs]
     for key in ("lifted_area_cm2", "gap_volume_cm3", "pull_force_n"):
         v = [r[key] for r in runs]
@@ -310,13 +320,68 @@ def _check_grid_convergence(resolutions, scene, integrator):
         assert fine < 0.05 and (fine < coarse or fine < 0.01), (key, v)
 
 
+_GRID_NOT_YET = ("issue 6, open: implicit 1 ms at 20/30/40/50 gives, at 1.5 s, lifted areas 138.9/110.2/102.5/105.7 "
+                 "cm2, gap volumes 128.9/105.5/95.7/99.7 cm3 and pulls 36.65/34.88/36.90/33.29 N (40 to 50: +3.1/"
+                 "+4.2/-9.8%; one sealed pocket each). At 1.0 s, the end of the pull, they converge (the test "
+                 "below); in the hold after it the tent recoils or creeps as air breaks in at the cap, and the "
+                 "pocket's pressure (4.2 to 4.9 kPa below the atmosphere) follows the rim's stick-slip "
+                 "(README, convergence)")
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 6, open: implicit 1 ms at 20/30/40/50 gives lifted areas 130.0/111.1/"
-                   "118.7/109.7 cm2, gap volumes 125/97/123/110 cm3 and pulls 38.7/33.4/38.0/38.1 N (one sealed "
-                   "pocket at each); 400 cm3: pulls 10.5/8.3/10.8/10.1 N. The outcome is the same, the "
-                   "observables still scatter by about 10%, following the patch the fingertip carries whole "
-                   "(2.5/1.1/4.1/3.4 cm2 for pi r^2 = 3.1): the grip is next (README, convergence)")
-@pytest.mark.parametrize("scene", ["one_pinch", "thesis_one_pinch_400cm3"])
+@pytest.mark.parametrize("scene", [pytest.param("one_pinch", marks=pytest.mark.xfail(strict=True, reason=_GRID_NOT_YET)),
+                                   "thesis_one_pinch_400cm3"])
 def test_grid_convergence_20_to_50(scene):
-    """Resolutions 20, 30, 40, 50 with implicit Euler at 1 ms: see :func:`_check_grid_convergence`."""
+    """Resolutions 20, 30, 40, 50 with implicit Euler at 1 ms, at 1.5 s: see :func:`_check_grid_convergence`."""
     _check_grid_convergence([20, 30, 40, 50], scene, "implicit")
+
+
+@pytest.mark.slow
+def test_default_scene_converges_with_the_grid_at_the_end_of_the_pull():
+    """The default scene at 1.0 s, when the pinch reaches its height, resolutions 20 to 50 with
+    implicit Euler at 1 ms: see :func:`_check_grid_convergence`."""
+    _check_grid_convergence([20, 30, 40, 50], "one_pinch", "implicit", seconds=1.0)
+
+
+# -- the fingertip ----------------------------------------------------------------------------------------
+
+def _fingertip(resolution, u=0.5, v=0.5, radius_m=0.01):
+    from wetcloth.forces.grip import Grip
+
+    m = make_sim("one_pinch", cloth__resolution=resolution, pull__points=[[u, v]], pull__radius_m=radius_m).model
+    return m, Grip(m)
+
+
+@pytest.mark.parametrize("resolution", [12, 20, 30, 40, 50, 100])
+def test_fingertip_holds_pi_r2_of_cloth_on_every_grid(resolution):
+    """The fingertip acts on the cloth under its disk, whatever the grid: its footprint is pi r^2
+    within 1% (quadrature), and the weights of its mean sum to 1 and put the mean at the disk's
+    centre (linear reproduction of the shape functions; within 0.2% of the radius, the quadrature
+    of the cells the rim crosses), for centres on, between and off the grid points."""
+    for u in (0.5, 0.5 + 0.31 / (resolution - 1), 0.5 + 0.5 / (resolution - 1)):
+        m, grip = _fingertip(resolution, u=u)
+        assert m.pinches[0].footprint_m2 == pytest.approx(math.pi * 0.01**2, rel=0.01)
+        assert grip.weight_sum == pytest.approx([1.0], abs=1e-12)
+        mean = grip.means(np.asarray(m.x_start))[0]
+        assert mean[:2] == pytest.approx([(u - 0.5) * m.size_m, 0.0], abs=0.002 * 0.01)  # the cloth is centred on 0
+
+
+def test_fingertip_grip_changes_continuously_as_it_moves_and_grows():
+    """Moving the fingertip by a hundredth of its radius, or growing it by as much, changes each
+    point's share of the pull by at most 2 delta / r (the share is the shape function's integral
+    over the disk over its area, and phi <= 1 on the disk's perimeter 2 pi r) plus 1% for the
+    quadrature, stepping across a whole cell at resolution 30."""
+    n, r = 30, 0.01
+    h = 0.3 / (n - 1)
+    steps = np.arange(0.0, h, r / 100)
+
+    def shares(u, radius):
+        m, grip = _fingertip(n, u=u, radius_m=radius)
+        w = np.zeros(m.n_points)
+        w[grip.points] = grip.weight
+        return w
+
+    along = [shares(0.5 + s / 0.3, r) for s in steps]
+    assert max(np.abs(b - a).max() for a, b in zip(along, along[1:])) <= 2 * 0.01 + 0.01
+    grown = [shares(0.5, r * (1 + f)) for f in np.arange(0.0, 1.0, 0.01)]
+    assert max(np.abs(b - a).max() for a, b in zip(grown, grown[1:])) <= 2 * 0.01 + 0.01

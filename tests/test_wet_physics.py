@@ -17,7 +17,7 @@ def test_boyle_pv_equals_k_in_every_sealed_pocket_at_every_step():
     """Boyle (thesis eq. 3.8): with no leak, every sealed pocket has P V = K at every step, V computed
     here from the mesh (relative tolerance 1e-9), and the air K = P_o V0 of the 400 cm^3 pocket is
     conserved while the cloth is lifted and the pocket changes shape (relative 1e-9)."""
-    sim = make_sim("thesis_one_pinch_400cm3", cloth__resolution=12, pull__speed_m_s=0.2, solver__integrator="symplectic")
+    sim = make_sim("thesis_one_pinch_400cm3", cloth__resolution=12, pull__speed_m_s=0.2, solver__integrator="implicit")
     K0 = observables.air_amount_pa_m3(sim.model, sim.state)
     assert K0 == pytest.approx(P_O * 400e-6, rel=1e-9)
     tris = np.asarray(sim.model.triangles)
@@ -43,7 +43,7 @@ def _piston(v0_cm3, integrator, lift_m=0.005, **extra):
     h = size / (n - 1)
     sim = make_sim(None, cloth__resolution=n, cloth__wetness=1.0, cloth__stretch_stiffness_n_m=1e-3,
                    cloth__shear_stiffness_n_m=0.0, cloth__bending_rigidity_nm=0.0, air__initial_volume_cm3=v0_cm3,
-                   pull__points=[[0.5, 0.5]], pull__shape="square", pull__radius_m=size / 2 - h / 2,
+                   pull__points=[[0.5, 0.5]], pull__shape="square", pull__radius_m=size / 2 - h / 2, pull__grip="plate",
                    pull__hold_edge=True, pull__speed_m_s=0.05, solver__integrator=integrator, **extra)
     pinch = sim.model.pinches[0]
     assert len(pinch.indices) == (n - 2) ** 2

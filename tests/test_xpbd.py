@@ -72,7 +72,10 @@ def test_substeps_converge_at_first_order():
     (first order in the substep, as symplectic Euler)."""
 
     def run(sub):
-        sim = _hanging(resolution=8, solver__substeps=sub)
+        # Hung by a plate at each corner (one stiff spring on the corner point): a fingertip's one
+        # constraint on the mean of the corner's points converges slower than first order here at
+        # one pass a substep (error ratios 1.24 and 1.66; README, the pinch).
+        sim = _hanging(resolution=8, solver__substeps=sub, pull__grip="plate")
         sim.advance(0.2, record=False)
         return sim.state.x.copy()
 

@@ -24,22 +24,36 @@ from .state import State
 class Pinch:
     """One pull point, a fingertip of radius ``pull.radius_m``: what it holds moves along ``direction``.
 
-    Points whose whole cell lies under the fingertip are held rigidly (kinematic);
-    points whose cell it covers in part are held by a stiff zero-length spring to
-    where the fingertip carries them, of stiffness ``pull.grip_stiffness_n_m``
-    times their covered area's share. It is meant to hold pi r^2 of cloth (the
-    square's area for ``shape = "square"``) whatever the grid, but a share of a
-    few per cent already makes a spring far stiffer than the cloth, so every
-    point whose cell the disk touches is carried whole and the held patch still
-    jumps with the grid (README, convergence: what scatters the default scene).
+    ``pull.grip`` says how it holds the cloth (forces/grip.py):
+
+    * ``"fingertip"`` (the default), a soft fingertip: a stiff zero-length spring
+      (``pull.grip_stiffness_n_m``) draws the mean position of the cloth under
+      the disk (its square for ``shape = "square"``), sum_i w_i x_i, to where
+      the fingertip carries it. The weight w_i of point i is the integral of its
+      piecewise-linear shape function over the disk, over the disk's area (they
+      sum to 1): the pull is a uniform traction over the same material on every
+      grid, and a point the disk only grazes takes a small share of it instead
+      of being carried whole. The cloth under the disk is held in the mean, not
+      rigidly: it may tilt and sag under it, as under a soft pad.
+    * ``"plate"``, a rigid plate bonded to the cloth (a piston, a suction cup):
+      the points whose whole cell lies under it are kinematic, and each point
+      whose cell it covers in part has its own stiff spring, of the grip
+      stiffness times its covered area's share. A share of a few per cent
+      already makes that spring far stiffer than the cloth, so the held patch is
+      every cell the plate touches, and it follows the grid.
+
+    A pinch of radius 0 holds the nearest points rigidly (kinematic), either way.
     """
 
     uv: tuple[float, float]
-    indices: np.ndarray  # (k,) every point the pinch holds, rigidly or by its grip
+    indices: np.ndarray  # (k,) every point the pinch acts on, rigidly or by its grip
     direction: np.ndarray  # (3,) unit lift direction (the object's normal)
     start_height_m: float  # height of the pinch centre above the surface at t = 0
-    grip_indices: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (g,) partly covered points
-    grip_k_n_m: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (g,) their springs' stiffness
+    grip_indices: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (g,) the points its grip holds
+    grip_weights: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (g,) their weights in their group
+    grip_groups: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (g,) their group, 0..q-1
+    grip_group_k_n_m: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (q,) each group's spring stiffness
+    footprint_m2: float = 0.0  # the cloth area under the fingertip (pi r^2 inside the cloth; 0 for a plate)
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,10 +113,13 @@ class Model:
     adhesion_work_j_m2: float = 0.0  # W = w gamma (1 + cos theta), the work of adhesion
     film_clamp_pa: float = 0.0  # film suction at contact beyond t_0: friction's normal force only
     seal_rings: int = 1  # contact bands of at most 2 seal_rings points do not seal (air.seal_width_m)
-    # The pinches' grip on the points their fingertip covers in part (all pinches together).
+    # The pinches' grip (all pinches together, forces/grip.py): entries (point, group, weight)
+    # and, per group, its spring's stiffness and its pinch.
     grip_points: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (G,)
-    grip_owner: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (G,) pinch of each
-    grip_k_n_m: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (G,) spring stiffness
+    grip_group: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (G,)
+    grip_weight: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (G,) weights, summing to 1 per group
+    grip_group_k_n_m: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (Q,)
+    grip_group_pinch: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (Q,)
 
     @property
     def n_points(self) -> int:
@@ -170,6 +187,63 @@ def _coverage_m2(points_m: np.ndarray, h: float, size: float, centre_m: np.ndarr
     return out
 
 
+def _fingertip_integrals(n: int, h: float, centre_m: np.ndarray, radius_m: float, shape: str,
+                         per_cell: int = 24) -> np.ndarray:
+    """(N,) the integral of each point's piecewise-linear shape function phi_i over the fingertip
+    (a disk, or a square of half-side ``radius_m``) clipped to the cloth; they sum to its area.
+
+    Cells wholly under the fingertip are integrated exactly (a third of each triangle's area to each
+    of its corners); the cells its rim crosses, by the midpoint rule on ``per_cell`` x ``per_cell``
+    sub-squares (more where the radius is under a spacing), each counted with the share of it inside
+    the rim, with the triangles' own diagonals (:func:`wetcloth.cloth.triangles`)."""
+    cx, cy = float(centre_m[0]), float(centre_m[1])
+
+    def under(X, Y):
+        dx, dy = X - cx, Y - cy
+        return (np.maximum(np.abs(dx), np.abs(dy)) <= radius_m) if shape == "square" else (dx * dx + dy * dy <= radius_m**2)
+
+    lo = np.clip(np.floor((np.array([cx, cy]) - radius_m) / h).astype(int), 0, n - 2)
+    hi = np.clip(np.floor((np.array([cx, cy]) + radius_m) / h).astype(int), 0, n - 2)
+    r, c = np.meshgrid(np.arange(lo[1], hi[1] + 1), np.arange(lo[0], hi[0] + 1), indexing="ij")
+    r, c = r.ravel(), c.ravel()
+    whole = under((c[:, None] + np.array([0, 1, 0, 1])) * h, (r[:, None] + np.array([0, 0, 1, 1])) * h).all(axis=1)
+    # Both shapes are convex: a cell is touched when its point nearest the centre is under the fingertip.
+    touched = under(np.clip(cx, c * h, (c + 1) * h), np.clip(cy, r * h, (r + 1) * h)) & ~whole
+    out = np.zeros(n * n)
+    a = (r * n + c)[whole]
+    even = ((r + c) % 2 == 0)[whole]  # diagonal a-e (triangles abe, aed); otherwise b-d (abd, bed)
+    third = h * h / 6.0
+    for sel, shares in ((even, (2, 1, 1, 2)), (~even, (1, 2, 2, 1))):  # triangles at a, b, d, e
+        for corner, share in zip((a[sel], a[sel] + 1, a[sel] + n, a[sel] + n + 1), shares):
+            np.add.at(out, corner, share * third)
+    if touched.any():
+        per_cell = max(per_cell, int(np.ceil(per_cell * h / radius_m)))  # sub-squares under radius / per_cell
+        s = (np.arange(per_cell) + 0.5) / per_cell
+        fx, fy = np.meshgrid(s, s, indexing="xy")
+        tc, tr = c[touched][:, None], r[touched][:, None]
+        fx, fy = fx.ravel()[None, :] + 0 * tc, fy.ravel()[None, :] + 0 * tc  # (k, S)
+        ds = h / per_cell
+        # Each sub-square counts with the share of it inside, from its centre's signed distance to the
+        # rim (exact for a straight rim): the footprint's area and centroid to second order.
+        dx, dy = np.abs((tc + fx) * h - cx), np.abs((tr + fy) * h - cy)
+        if shape == "square":
+            inside = np.clip((radius_m - dx) / ds + 0.5, 0, 1) * np.clip((radius_m - dy) / ds + 0.5, 0, 1)
+        else:
+            inside = np.clip((radius_m - np.hypot(dx, dy)) / ds + 0.5, 0, 1)
+        ta, ev, zero = tr * n + tc, (tr + tc) % 2 == 0, np.zeros_like(fx)
+        W = np.zeros(fx.shape + (4,))
+        for sel, w in (
+                (ev & (fx >= fy), (1 - fx, fx - fy, zero, fy)),  # triangle a, b, e
+                (ev & (fx < fy), (1 - fy, zero, fy - fx, fx)),  # a, e, d
+                (~ev & (fx + fy <= 1), (1 - fx - fy, fx, fy, zero)),  # a, b, d
+                (~ev & (fx + fy > 1), (zero, 1 - fy, 1 - fx, fx + fy - 1))):  # b, e, d
+            W[sel] = np.stack(w, axis=-1)[sel]
+        W *= (inside * ds * ds)[..., None]
+        idx = np.broadcast_to(np.stack([ta, ta + 1, ta + n, ta + n + 1], axis=-1), W.shape)  # a, b, d, e
+        out += np.bincount(idx.ravel(), weights=W.ravel(), minlength=n * n)
+    return out
+
+
 def build_model(scene: dict) -> Model:
     """Build the immutable model of a validated scene dictionary."""
     cl, wet, obj, air, con, pull, sol = (scene[k] for k in ("cloth", "wet", "object", "air", "contact", "pull", "solver"))
@@ -210,18 +284,31 @@ def build_model(scene: dict) -> Model:
     # Heights are measured along `up` from the surface under the cloth's start centre.
     ref_point = origin + (cl["start_gap_m"] * up if obj["kind"] == "none" else 0.0)
     held = np.zeros(n * n, bool)
-    # Each point's cell, the square of side h around it clipped to the cloth: a whole cell under a
-    # fingertip is held rigidly.
+    # Each point's cell, the square of side h around it clipped to the cloth: a plate holds a
+    # whole cell under it rigidly.
     lo, hi = np.clip(uv * size - h / 2, 0.0, size), np.clip(uv * size + h / 2, 0.0, size)
     cell = np.prod(hi - lo, axis=1)
+    k_grip = pull["grip_stiffness_n_m"]
     for u, v in pull["points"]:
         centre_uv = np.array([u, v]) * size
-        covered = _coverage_m2(uv * size, h, size, centre_uv, pull["radius_m"], pull["shape"])
-        rigid = np.flatnonzero(covered >= cell * (1 - 1e-9))
-        grip = np.flatnonzero((covered > 0) & (covered < cell * (1 - 1e-9)))
+        rigid = grip = np.zeros(0, np.int64)
+        weight, groups, group_k, area_m2 = np.zeros(0), np.zeros(0, np.int64), np.zeros(0), 0.0
+        if pull["radius_m"] > 0 and pull["grip"] == "fingertip":
+            # One traction over the footprint: its mean, weighted by the shape functions' integrals.
+            integral = _fingertip_integrals(n, h, centre_uv, pull["radius_m"], pull["shape"])
+            grip = np.flatnonzero(integral > 1e-12 * integral.max())
+            area_m2 = float(integral[grip].sum())
+            weight = integral[grip] / area_m2
+            groups, group_k = np.zeros(len(grip), np.int64), np.array([k_grip])
+        elif pull["radius_m"] > 0:
+            covered = _coverage_m2(uv * size, h, size, centre_uv, pull["radius_m"], pull["shape"])
+            rigid = np.flatnonzero(covered >= cell * (1 - 1e-9))
+            grip = np.flatnonzero((covered > 0) & (covered < cell * (1 - 1e-9)))
+            weight, groups = np.ones(len(grip)), np.arange(len(grip))
+            group_k = k_grip * covered[grip] / max(float(covered.sum()), 1e-300)
         if len(rigid) + len(grip) == 0:
-            # A pinch of radius 0: the nearest points, all of them when several tie
-            # (a centre pinch between grid points grabs the four around it).
+            # A pinch of radius 0 (or a plate between grid points): the nearest points, held
+            # rigidly, all of them when several tie (a centre pinch grabs the four around it).
             dist = np.linalg.norm(uv * size - centre_uv, axis=1)
             rigid = np.flatnonzero(dist <= dist.min() * (1 + 1e-9) + 1e-12)
         idx = np.union1d(rigid, grip)
@@ -229,11 +316,11 @@ def build_model(scene: dict) -> Model:
             raise SceneError(f"pull.points: the pinch at [{u}, {v}] overlaps another pinch; move it or reduce pull.radius_m")
         held[idx] = True
         pinned[rigid] = True
-        grip_k = pull["grip_stiffness_n_m"] * covered[grip] / max(float(covered.sum()), 1e-300)
         centre = _place(collider, size, np.array([[u, v]]), cl["start_gap_m"])[0][0]
-        centre = centre + (x[idx].mean(axis=0) - centre) @ up * up  # on the cloth (the dome lifts it)
+        on_cloth = weight @ x[grip] if pull["grip"] == "fingertip" and len(grip) else x[idx].mean(axis=0)
+        centre = centre + (on_cloth - centre) @ up * up  # on the cloth (the dome lifts it)
         start_h = float((centre - ref_point) @ up) if obj["kind"] == "none" else float(collider.query(centre[None])[0][0])
-        pinches.append(Pinch((u, v), idx, up.copy(), start_h, grip, grip_k))
+        pinches.append(Pinch((u, v), idx, up.copy(), start_h, grip, weight, groups, group_k, area_m2))
     boundary = cloth.boundary_mask(n)
     if pull["hold_edge"]:
         if (held & boundary).any():
@@ -254,6 +341,7 @@ def build_model(scene: dict) -> Model:
     has_object = obj["kind"] != "none"
     effects = ["gravity", "springs"]
     grip_points = np.concatenate([p.grip_indices for p in pinches]).astype(np.int64) if pinches else np.zeros(0, np.int64)
+    group_offset = np.cumsum([0] + [len(p.grip_group_k_n_m) for p in pinches])[:-1]
     if len(grip_points):
         effects.append("grip")
     if bending_nm > 0 and n >= 3:
@@ -326,7 +414,10 @@ def build_model(scene: dict) -> Model:
         film_clamp_pa=float(clamp_pa),
         seal_rings=seal_rings,
         grip_points=frozen(grip_points),
-        grip_owner=frozen(np.concatenate([np.full(len(p.grip_indices), k) for k, p in enumerate(pinches)]).astype(np.int64)
-                          if pinches else np.zeros(0, np.int64)),
-        grip_k_n_m=frozen(np.concatenate([p.grip_k_n_m for p in pinches]) if pinches else np.zeros(0)),
+        grip_group=frozen(np.concatenate([p.grip_groups + offset for p, offset in zip(pinches, group_offset)])
+                          .astype(np.int64) if pinches else np.zeros(0, np.int64)),
+        grip_weight=frozen(np.concatenate([p.grip_weights for p in pinches]) if pinches else np.zeros(0)),
+        grip_group_k_n_m=frozen(np.concatenate([p.grip_group_k_n_m for p in pinches]) if pinches else np.zeros(0)),
+        grip_group_pinch=frozen(np.concatenate([np.full(len(p.grip_group_k_n_m), k) for k, p in enumerate(pinches)])
+                                .astype(np.int64) if pinches else np.zeros(0, np.int64)),
     )

@@ -103,10 +103,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "pull": {
         "points": Key("points", [[0.5, 0.5]], "pinch positions in cloth coordinates [u, v] in [0, 1]^2"),
-        "radius_m": _f(0.01, 0.0, 1.0, "radius of the fingertip: points wholly under it are held rigidly, points "
-                       "partly under it by its grip, shared by covered area (0: the nearest points)"),
-        "grip_stiffness_n_m": _f(1e5, 0.0, 1e9, "stiffness with which the fingertip holds the points it covers in part "
-                                 "(shared by their covered areas)", lo_open=True),
+        "radius_m": _f(0.01, 0.0, 1.0, "radius of the fingertip (or plate) that holds the cloth (0: the nearest points, "
+                       "held rigidly)"),
+        "grip": Key("str", "fingertip", "how a pinch holds the cloth under it: 'fingertip' pulls its mean position with "
+                    "a traction spread over pi r^2, the same on every grid; 'plate' carries every cell it touches "
+                    "rigidly, as a bonded piston (the held patch follows the grid)", choices=("fingertip", "plate")),
+        "grip_stiffness_n_m": _f(1e5, 0.0, 1e9, "stiffness of the grip's zero-length spring: on the mean of the cloth "
+                                 "under a fingertip, shared by covered area among a plate's partly covered points",
+                                 lo_open=True),
         "shape": Key("str", "disk", "what radius_m measures: a disk, or a square of half-side radius_m", choices=("disk", "square")),
         "height_m": _f(0.05, 0.0, 10.0, "target height of the pinched points above the object's surface"),
         "speed_m_s": _f(0.05, 0.0, 100.0, "speed at which the pinch approaches its target height", lo_open=True),

@@ -23,7 +23,7 @@ PIECES = {
     "bending": ["wetcloth.forces.bending:add_bending"],
     "drag": ["wetcloth.forces.drag:add_drag"],
     "adhesion": ["wetcloth.forces.adhesion:add_adhesion"],
-    "grip (the fingertip's springs)": ["wetcloth.forces.grip:Grip.add_forces", "wetcloth.forces.grip:Grip.forces",
+    "grip (the fingertip's springs)": ["wetcloth.forces.grip:Grip.add_forces", "wetcloth.forces.grip:Grip.group_forces",
                                        "wetcloth.forces.grip:Grip.per_pinch_n"],
     "air pockets: update": ["wetcloth.forces.pressure:AirPockets.update"],
     "air pockets: forces": ["wetcloth.forces.pressure:AirPockets.add_forces"],

@@ -1,42 +1,117 @@
-"""The fingertip's grip: a stiff zero-length spring on each point a pinch covers in part.
+"""The pinches' grip: stiff zero-length springs on weighted means of the cloth's points.
 
-A pinch of radius r holds pi r^2 of cloth (:class:`wetcloth.model.Pinch`):
-the points wholly under the fingertip are kinematic, and each point whose
-cell it covers in part is drawn to where the fingertip carries it,
+The grip is a set of groups. Group q belongs to one pinch, acts on its points
+i with weights w_i (summing to 1) and draws their mean m_q(x) = sum_i w_i x_i
+to where the pinch carries it:
 
-    F_i = k_i (x_start_i + lift_p n_p - x_i),   k_i = K_grip a_i / (pi r^2),
+    F_q = k_q (T_q - m_q(x)),   T_q = m_q(x_start) + lift_p n_p,   f_i = w_i F_q.
 
-with a_i the covered part of the point's cell, so the grip's stiffness per
-held area is the same on every grid. Linear with a constant stiffness: the
-implicit integrator puts k_i on its matrix diagonal, the explicit one counts
-it in its stable step. The reaction, summed per pinch, is part of the pull.
+What the groups are is the pinch's ``pull.grip`` (:class:`wetcloth.model.Pinch`):
+
+* ``fingertip``: one group per pinch, over every point under the disk, w_i the
+  integral of point i's shape function over the disk over its area. F_q is the
+  pull, spread over the disk as a uniform traction: the same material, the same
+  shares on every grid, changing smoothly as the disk crosses grid lines.
+* ``plate``: one group per point the plate covers in part (w = 1), of stiffness
+  K_grip a_i / sum a, a_i the covered part of the point's cell; the points under
+  it whole are kinematic.
+
+Linear in x with the constant stiffness sum_q k_q w_q w_q^T (rank one per
+group and axis): implicit Euler applies it matrix-free, projective dynamics puts
+it in its factored matrix, xpbd projects one compliant constraint per group, and
+the explicit integrator counts it in its stable step. The groups' forces, summed
+per pinch, are part of the pull.
 """
 
 import numpy as np
+import scipy.sparse as sp
 
 
 class Grip:
     def __init__(self, model):
         self.points = np.asarray(model.grip_points)
-        self.owner = np.asarray(model.grip_owner)
-        self.k = np.asarray(model.grip_k_n_m)
-        self.base = np.asarray(model.x_start)[self.points]
-        self.dirs = np.array([p.direction for p in model.pinches]).reshape(-1, 3)
-        self.start = np.array([p.start_height_m for p in model.pinches], float)
+        self.owner = np.asarray(model.grip_group)  # (G,) the group of each entry
+        self.weight = np.asarray(model.grip_weight)
+        self.k = np.asarray(model.grip_group_k_n_m, float)  # (Q,)
+        self.pinch = np.asarray(model.grip_group_pinch)  # (Q,) the pinch of each group
+        self.n_groups = len(self.k)
         self.n_pinches = len(model.pinches)
+        self.n_points = model.n_points
+        dirs = np.array([p.direction for p in model.pinches]).reshape(-1, 3)
+        start = np.array([p.start_height_m for p in model.pinches], float)
+        # A rigid lift by l along n moves the group's weighted mean by l n sum_i w_i (weights may be any
+        # linear functional of the points; a mean's sum to 1).
+        self.weight_sum = np.bincount(self.owner, weights=self.weight, minlength=self.n_groups)
+        self.carry = dirs[self.pinch] * self.weight_sum[:, None]  # (Q, 3)
+        self.start = start[self.pinch]  # (Q,)
+        self.base = self.means(np.asarray(model.x_start))
+        self.entry_k = self.k[self.owner]  # (G,) each entry's group stiffness
+        size = np.bincount(self.owner, minlength=self.n_groups)
+        self.shared = size[self.owner] > 1  # (G,) entries whose group holds several points (a fingertip)
+
+    def _scatter(self, values: np.ndarray) -> np.ndarray:
+        """(N, ...) the entries' ``values`` summed per point (a point may be in several groups)."""
+        if values.ndim == 1:
+            return np.bincount(self.points, weights=values, minlength=self.n_points)
+        return np.stack([np.bincount(self.points, weights=values[:, c], minlength=self.n_points)
+                         for c in range(values.shape[1])], axis=1)
+
+    def means(self, x: np.ndarray) -> np.ndarray:
+        """(Q, 3) each group's weighted mean of ``x`` (positions, or any per-point vectors)."""
+        wx = self.weight[:, None] * x[self.points]
+        return np.stack([np.bincount(self.owner, weights=wx[:, c], minlength=self.n_groups) for c in range(3)], axis=1)
+
+    def lifts(self, pinch_height_m: np.ndarray) -> np.ndarray:
+        """(Q,) how far each group's pinch has carried it from the start."""
+        return np.asarray(pinch_height_m, float)[self.pinch] - self.start
 
     def targets(self, pinch_height_m: np.ndarray) -> np.ndarray:
-        lift = (np.asarray(pinch_height_m) - self.start)[self.owner]
-        return self.base + lift[:, None] * self.dirs[self.owner]
+        """(Q, 3) each group's weighted mean of the start positions, lifted rigidly with its pinch."""
+        return self.base + self.lifts(pinch_height_m)[:, None] * self.carry
 
-    def forces(self, x: np.ndarray, pinch_height_m: np.ndarray) -> np.ndarray:
-        """(G, 3) the grip's force on each gripped point."""
-        return self.k[:, None] * (self.targets(pinch_height_m) - x[self.points])
-
-    def add_forces(self, x: np.ndarray, pinch_height_m: np.ndarray, f: np.ndarray) -> None:
-        np.add.at(f, self.points, self.forces(x, pinch_height_m))
+    def group_forces(self, x: np.ndarray, pinch_height_m: np.ndarray) -> np.ndarray:
+        """(Q, 3) each group's spring force F_q; point i of the group feels w_i F_q."""
+        return self.k[:, None] * (self.targets(pinch_height_m) - self.means(x))
 
     def per_pinch_n(self, x: np.ndarray, pinch_height_m: np.ndarray) -> np.ndarray:
-        """(P, 3) the force each pinch's grip exerts on the cloth."""
-        g = self.forces(x, pinch_height_m)
-        return np.stack([np.bincount(self.owner, weights=g[:, c], minlength=self.n_pinches) for c in range(3)], axis=1)
+        """(P, 3) the force each pinch's grip exerts on the cloth (sum_i w_i F_q per group)."""
+        g = self.group_forces(x, pinch_height_m) * self.weight_sum[:, None]
+        return np.stack([np.bincount(self.pinch, weights=g[:, c], minlength=self.n_pinches) for c in range(3)], axis=1)
+
+    def add_forces(self, x: np.ndarray, pinch_height_m: np.ndarray, f: np.ndarray) -> None:
+        f += self._scatter(self.weight[:, None] * self.group_forces(x, pinch_height_m)[self.owner])
+
+    def stiffness_matvec(self, p: np.ndarray, out: np.ndarray, scale: float) -> None:
+        """out += scale * sum_q k_q w_q w_q^T p (the grip's stiffness)."""
+        out += self._scatter((scale * self.entry_k * self.weight)[:, None] * self.means(p)[self.owner])
+
+    def diagonal(self) -> np.ndarray:
+        """(N,) the stiffness's diagonal sum_q k_q w_qi^2, for preconditioners."""
+        return self._scatter(self.entry_k * self.weight**2)
+
+    def row_sums(self) -> np.ndarray:
+        """(N,) the stiffness's absolute row sums sum_q k_q |w_qi| sum_j |w_qj|: Gershgorin."""
+        abs_sum = np.bincount(self.owner, weights=np.abs(self.weight), minlength=self.n_groups)
+        return self._scatter(self.entry_k * np.abs(self.weight) * abs_sum[self.owner])
+
+    def target_load(self, pinch_height_m: np.ndarray) -> np.ndarray:
+        """(N, 3) sum_q k_q w_q T_q: the targets' part of the grip force, for solvers that factor."""
+        return self._scatter((self.entry_k * self.weight)[:, None] * self.targets(pinch_height_m)[self.owner])
+
+    def matrix(self, n_points: int, shared: bool | None = None) -> sp.csr_matrix:
+        """(N, N) scalar sum_q k_q w_q w_q^T, for solvers that factor their matrix; only the groups of
+        several points (``shared=True``) or of one (``False``) if asked."""
+        order = np.argsort(self.owner, kind="stable")
+        bounds = np.searchsorted(self.owner[order], np.arange(self.n_groups + 1))
+        rows, cols, vals = [], [], []
+        for q in range(self.n_groups):
+            if shared is not None and (bounds[q + 1] - bounds[q] > 1) != shared:
+                continue
+            sel = order[bounds[q]:bounds[q + 1]]
+            pts, w = self.points[sel], self.weight[sel]
+            r, c = np.meshgrid(pts, pts, indexing="ij")
+            rows.append(r.ravel()), cols.append(c.ravel()), vals.append(self.k[q] * np.outer(w, w).ravel())
+        if not rows:
+            return sp.csr_matrix((n_points, n_points))
+        return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                             shape=(n_points, n_points))

@@ -162,7 +162,7 @@ if AVAILABLE:
                  touching, touch_gap, lift_gap, contact, has_air,
                  pinch_height, pull_height, pull_speed, pull_delay, pinch_start, pin, pin_owner, pin_base, pin_dir,
                  si, sj, rest, k_spring, c_spring, ratio, lam, bending, st, st_w, kb, lam_bend, iterations,
-                 gp, g_owner, g_k, g_base, g_start, g_dir,
+                 gp, g_owner, g_w, g_k, g_pinch, g_base, g_start, g_dir,
                  pt, lab, grad, V_ref, x_ref, K_air, boyle, q_now, P_o, p_entry,
                  cand, c_d, c_n, c_x0, clamp, mu_s, mu_k,
                  f_air, fc, reaction, counters):
@@ -177,7 +177,11 @@ if AVAILABLE:
         G = pt.shape[0]
         targets = np.empty((pin.shape[0], 3))
         v_old = np.empty((pin.shape[0], 3))
-        lam_grip = np.zeros((gp.shape[0], 3))
+        lam_grip = np.zeros((g_base.shape[0], 3))
+        g_sum = np.zeros((g_base.shape[0], 3))
+        g_den = np.zeros(g_base.shape[0])
+        for e in range(gp.shape[0]):
+            g_den[g_owner[e]] += g_w[e] * g_w[e] * inv_mass[gp[e]]
         dV = np.zeros(M)
         Vd = np.zeros(M)
         cs = np.zeros(M)
@@ -284,18 +288,24 @@ if AVAILABLE:
                 spring_sweep(x, x_prev, inv_mass, si, sj, rest, k_spring, c_spring, ratio, h, lam, fc, collect)
                 if bending:
                     bending_sweep(x, inv_mass, st, st_w, kb, h, lam_bend, fc, collect)
-                for e in range(gp.shape[0]):  # the fingertip's grip: zero-length compliant constraints
-                    p = gp[e]
-                    o = g_owner[e]
-                    lift = pinch_height[o] - g_start[o]
-                    w = inv_mass[p]
-                    alpha = 1.0 / (g_k[e] * h * h)
-                    for c in range(3):
-                        if it == 0:
-                            lam_grip[e, c] = 0.0
-                        dl = -(x[p, c] - (g_base[e, c] + lift * g_dir[o, c]) + alpha * lam_grip[e, c]) / (w + alpha)
-                        lam_grip[e, c] += dl
-                        x[p, c] += w * dl
+                if gp.shape[0] > 0:  # the grip: one compliant constraint per group on its weighted mean
+                    g_sum[:, :] = 0.0
+                    for e in range(gp.shape[0]):
+                        for c in range(3):
+                            g_sum[g_owner[e], c] += g_w[e] * x[gp[e], c]
+                    for o in range(g_base.shape[0]):
+                        lift = pinch_height[g_pinch[o]] - g_start[o]
+                        alpha = 1.0 / (g_k[o] * h * h)
+                        for c in range(3):
+                            if it == 0:
+                                lam_grip[o, c] = 0.0
+                            dl = -(g_sum[o, c] - (g_base[o, c] + lift * g_dir[o, c]) + alpha * lam_grip[o, c]) / (g_den[o] + alpha)
+                            lam_grip[o, c] += dl
+                            g_sum[o, c] = dl  # now the multiplier's change
+                    for e in range(gp.shape[0]):
+                        p = gp[e]
+                        for c in range(3):
+                            x[p, c] += (inv_mass[p] * g_w[e]) * g_sum[g_owner[e], c]
             hits = contact_friction(x, x_prev, v, cand, c_d, c_n, c_x0, mass, clamp, mu_s, mu_k, h)
             if hits > counters[0]:
                 counters[0] = hits

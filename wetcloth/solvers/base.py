@@ -120,7 +120,8 @@ class Solver:
         if m.has("adhesion"):
             omega2 = omega2 + m.adhesion_pa * np.asarray(m.area_m2) / (m.capillary_range_m * mass)
         if m.has("grip"):
-            omega2[np.asarray(m.grip_points)] += np.asarray(m.grip_k_n_m) / mass[np.asarray(m.grip_points)]
+            grip = self.forces.grip
+            omega2 = omega2 + grip.row_sums() / mass
         free = self.free
         w2 = float(omega2[free].max()) if free.any() else 0.0
         beta = m.scene["cloth"]["damping_s"]

@@ -4,7 +4,8 @@
 
 The system matrix holds the springs' stiffness and damping blocks (assembled
 into a CSR pattern fixed at start-up: only its values change per step), the
-constant bending matrix, the air drag, and, applied matrix-free, the rank-one
+constant bending matrix, the air drag, and, applied matrix-free, the grip's
+rank-one stiffness k w w^T per pinch and the rank-one
 Boyle stiffness (K / V^2) g g^T of each sealed pocket, g = dV/dx: the stiff
 part of the pressure when a pocket holding air is squeezed. The pressure
 difference times the volume's curvature, adhesion and friction stay explicit
@@ -75,16 +76,14 @@ class ImplicitEuler(Solver):
         self.s_dof_diag = np.searchsorted(keys, key(np.arange(n3), np.arange(n3)))
 
     def _base(self, dt_s: float) -> np.ndarray:
-        """The step-independent part: M + dt * drag + dt^2 K_bend (cached per dt)."""
+        """The step-independent part: M + dt * drag + dt^2 K_bend (cached per dt; the grip's rank-one
+        stiffness is applied matrix-free)."""
         if self._base_dt != dt_s:
             m = self.model
             base = np.zeros_like(self.data)
             base[self.s_dof_diag] += np.repeat(np.asarray(m.mass_kg) + dt_s * np.asarray(m.drag_n_s_m), 3)
             if m.has("bending"):
                 base[self.s_bend] += dt_s * dt_s * self.bend_vals
-            if m.has("grip"):  # the fingertip's zero-length springs: dt^2 k on the diagonal
-                dof = (3 * np.asarray(m.grip_points)[:, None] + np.arange(3)).ravel()
-                np.add.at(base, self.s_dof_diag[dof], dt_s * dt_s * np.repeat(np.asarray(m.grip_k_n_m), 3))
             self._base_data, self._base_dt = base, dt_s
         return self._base_data
 
@@ -97,6 +96,8 @@ class ImplicitEuler(Solver):
 
     def _matvec(self, p: np.ndarray, dt_s: float) -> np.ndarray:
         out = (self.A @ p.ravel()).reshape(-1, 3)
+        if self.forces.grip is not None:
+            self.forces.grip.stiffness_matvec(p, out, dt_s * dt_s)
         if self.forces.air is not None:
             self.forces.air.rank_one_matvec(p, out, dt_s * dt_s)
         return out
@@ -193,7 +194,10 @@ class ImplicitEuler(Solver):
             p *= keep
             return p
 
-        inv_diag = (1.0 / self.data[self.s_dof_diag]).reshape(-1, 3)
+        diag = self.data[self.s_dof_diag].reshape(-1, 3).copy()
+        if self.forces.grip is not None:
+            diag += (dt_s * dt_s) * self.forces.grip.diagonal()[:, None]
+        inv_diag = 1.0 / diag
         precond = lambda r: inv_diag * r
         dv = filt(self.dv_guess.copy()) + z
         r = filt(b - self._matvec(dv, dt_s))

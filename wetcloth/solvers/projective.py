@@ -189,14 +189,19 @@ class ProjectiveDynamics(Solver):
         self.w = self.k + self.c / h
         self.damp_frac = np.where(self.w > 0, (self.c / h) / np.where(self.w > 0, self.w, 1.0), 0.0)
         diag = self.mass / (h * h) + self.drag / h
-        grip = getattr(self.forces, "grip", None)
-        if grip is not None:  # the fingertip's zero-length springs: linear, exact in the matrix
-            diag = diag + np.bincount(grip.points, weights=grip.k, minlength=m.n_points)
         A = sp.diags(diag) + (self.B @ sp.diags(self.w) @ self.B.T)
         if m.has("bending"):
             A = A + m.bending
-        A = sp.csr_matrix(A)
         f, p = self.free_idx, self.pinned
+        grip = getattr(self.forces, "grip", None)
+        if grip is not None:  # a plate's spring on each point it covers in part: on the diagonal
+            A = A + grip.matrix(m.n_points, shared=False)
+        # Friction's normal force is what the cloth's own matrix needs to hold a projected point;
+        # a fingertip's coupling of the points under it is not the object's to carry.
+        self.A_contact = sp.csr_matrix(A)[f][:, f].tocsr()
+        if grip is not None:  # a fingertip's spring on its mean: linear, exact in the matrix
+            A = A + grip.matrix(m.n_points, shared=True)
+        A = sp.csr_matrix(A)
         self.A = A
         self.A_FF = A[f][:, f].tocsc()
         self.A_FP = A[f][:, p].tocsr()
@@ -246,6 +251,11 @@ class ProjectiveDynamics(Solver):
             # projection at its end).
             reach = m.spacing_m + 2.0 * dt * np.sqrt(np.einsum("ij,ij->i", v, v)) + 2.0 * dt * dt * self.g_norm
             near = finite & (d < reach)
+            if grip is not None:
+                # The points under a fingertip go where its grip takes them: projecting one out of the
+                # object after the global solve, against the grip's coupling of them all, pumps energy
+                # at one pass a substep (the step's end still projects them).
+                near[grip.points[grip.shared]] = False
             cand = fi[near[fi]]
             c_d, c_n = d[cand], n[cand]
             c_loc = self.free_pos[cand]
@@ -273,7 +283,7 @@ class ProjectiveDynamics(Solver):
                 wood = self._woodbury(air, x, h)
             b0 = self.cx * x + self.cv * v + f
             if grip is not None:
-                b0[grip.points] += grip.k[:, None] * grip.targets(state.pinch_height_m)
+                b0 += grip.target_load(state.pinch_height_m)
             b_corr = -(self.A_FP @ targets) if len(pi) else 0.0
             if wood is not None:
                 b_corr = b_corr + self._woodbury_rhs(wood, targets)
@@ -321,7 +331,7 @@ class ProjectiveDynamics(Solver):
         # Normal force: what the global matrix needs to hold the projected points, A delta.
         dF = np.zeros((len(self.free_idx), 3))
         dF[loc] = delta
-        force = (self.A_FF @ dF)[loc]
+        force = (self.A_contact @ dF)[loc]
         fn = np.maximum(np.einsum("ij,ij->i", force, npts), 0.0)
         if clamp is not None:  # the film's suction at contact beyond its traction (forces/adhesion.py)
             fn = fn + clamp[pts]

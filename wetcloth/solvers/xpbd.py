@@ -30,7 +30,7 @@ What each effect becomes:
   one on its volume floor, or one held at the entry pressure pushes with its
   current pressure.
 * pinches and the held edge: kinematic (zero inverse mass); the fingertip's
-  grip: a zero-length constraint of compliance 1/k_grip per gripped point.
+  grip: one zero-length constraint of compliance 1/k per grip group, on its weighted mean position.
 * contact: points are projected out of the object along the tangent plane at
   their nearest surface point (the object is queried exactly once per step;
   one exact projection at the end); the projection depth per substep is the
@@ -288,15 +288,16 @@ class SmallStepsXPBD(Solver):
                 self._spring_pass(x, x_prev, h, fc)
                 if self.bending:
                     self._bending_pass(x, h, fc)
-                if grip is not None:  # zero-length compliant constraints, their multipliers accumulated
-                    gp = grip.points
-                    w = self.inv_mass[gp][:, None]
+                if grip is not None:  # one compliant constraint per group on its mean, multipliers accumulated
+                    gp, gw, own = grip.points, grip.weight, grip.owner
                     alpha = (1.0 / (grip.k * h * h))[:, None]
                     if it == 0:
-                        lam_grip = np.zeros((len(gp), 3))
-                    dl = -(x[gp] - grip.targets(state.pinch_height_m) + alpha * lam_grip) / (w + alpha)
+                        lam_grip = np.zeros((grip.n_groups, 3))
+                        den = np.bincount(own, weights=gw * gw * self.inv_mass[gp], minlength=grip.n_groups)
+                    C = grip.means(x) - grip.targets(state.pinch_height_m)
+                    dl = -(C + alpha * lam_grip) / (den[:, None] + alpha)
                     lam_grip += dl
-                    x[gp] += w * dl
+                    np.add.at(x, gp, (self.inv_mass[gp] * gw)[:, None] * dl[own])  # a point may be in several groups
             # Contact, friction, velocities.
             hits = self._contact(x, x_prev, v, cand, c_d, c_n, c_x0, clamp, h)
             self.last_contacts = max(self.last_contacts, hits)
@@ -334,10 +335,12 @@ class SmallStepsXPBD(Solver):
         lam_bend = self.lam_bend if self.bending else np.zeros((0, 3))
         kb = self.kb if self.bending else 1.0
         if grip is not None:
-            gp, g_owner, g_k, g_base, g_start, g_dir = grip.points, grip.owner, grip.k, grip.base, grip.start, grip.dirs
+            gp, g_owner, g_w, g_k, g_pinch = grip.points, grip.owner, grip.weight, grip.k, grip.pinch
+            g_base, g_start, g_dir = grip.base, grip.start, grip.carry
         else:
-            gp, g_owner, g_k = np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
-            g_base, g_start, g_dir = np.zeros((0, 3)), np.zeros(max(len(heights), 1)), np.zeros((max(len(heights), 1), 3))
+            gp, g_owner, g_w, g_k, g_pinch = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0),
+                                              np.zeros(0, np.int64))
+            g_base, g_start, g_dir = np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3))
         pockets = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0), x0, np.zeros(0),
                    np.zeros(0, np.bool_), np.zeros(0))  # none, until the air is updated
         P_o = m.atmospheric_pressure_pa
@@ -361,7 +364,7 @@ class SmallStepsXPBD(Solver):
                 heights, float(control.pull_height_m), float(control.pull_speed_m_s), m.pull_delay_s,
                 self.pinch_start, pin, self.pinned_owner, self.pinned_base, self.pinned_dir,
                 si, sj, rest, k_s, c_s, self.ratio, self.lam_flat, self.bending, st, st_w, kb, lam_bend,
-                self.iterations, gp, g_owner, g_k, g_base, g_start, g_dir, *pockets, P_o, m.entry_pressure_pa,
+                self.iterations, gp, g_owner, g_w, g_k, g_pinch, g_base, g_start, g_dir, *pockets, P_o, m.entry_pressure_pa,
                 cand, c_d, c_n, c_x0, c["clamp"], m.friction_static, m.friction_kinetic,
                 f_air, fc, reaction, counters)
             self._air_age += h * (k_next - k - 1)  # the substeps started inside the loop
