@@ -361,7 +361,7 @@ def test_fingertip_holds_pi_r2_of_cloth_on_every_grid(resolution):
     for u in (0.5, 0.5 + 0.31 / (resolution - 1), 0.5 + 0.5 / (resolution - 1)):
         m, grip = _fingertip(resolution, u=u)
         assert m.pinches[0].footprint_m2 == pytest.approx(math.pi * 0.01**2, rel=0.01)
-        assert grip.weight_sum == pytest.approx([1.0], abs=1e-12)
+        assert np.bincount(grip.owner, weights=grip.weight) == pytest.approx([1.0], abs=1e-12)
         mean = grip.means(np.asarray(m.x_start))[0]
         assert mean[:2] == pytest.approx([(u - 0.5) * m.size_m, 0.0], abs=0.002 * 0.01)  # the cloth is centred on 0
 

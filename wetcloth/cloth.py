@@ -19,13 +19,20 @@ def grid_uv(n: int) -> np.ndarray:
     return np.column_stack([u.ravel(), v.ravel()])
 
 
+def splits_a_to_e(r: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Whether cell (row r, column c) is split along its diagonal a-e (triangles a b e, a e d) rather
+    than b-d (a b d, b e d); a the cell's lower-left point, b right of it, d above it, e above b.
+    The diagonals alternate in a checkerboard."""
+    return (r + c) % 2 == 0
+
+
 def triangles(n: int) -> np.ndarray:
-    """(2 (n-1)^2, 3) counter-clockwise triangles with alternating diagonals."""
+    """(2 (n-1)^2, 3) counter-clockwise triangles with alternating diagonals (:func:`splits_a_to_e`)."""
     r, c = np.meshgrid(np.arange(n - 1), np.arange(n - 1), indexing="ij")
     r, c = r.ravel(), c.ravel()
     a, b = r * n + c, r * n + c + 1
     d, e = (r + 1) * n + c, (r + 1) * n + c + 1  # d above a, e above b
-    even = (r + c) % 2 == 0
+    even = splits_a_to_e(r, c)
     t1 = np.where(even[:, None], np.column_stack([a, b, e]), np.column_stack([a, b, d]))
     t2 = np.where(even[:, None], np.column_stack([a, e, d]), np.column_stack([b, e, d]))
     return np.vstack([t1, t2]).astype(np.int64)

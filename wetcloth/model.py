@@ -195,7 +195,7 @@ def _fingertip_integrals(n: int, h: float, centre_m: np.ndarray, radius_m: float
     Cells wholly under the fingertip are integrated exactly (a third of each triangle's area to each
     of its corners); the cells its rim crosses, by the midpoint rule on ``per_cell`` x ``per_cell``
     sub-squares (more where the radius is under a spacing), each counted with the share of it inside
-    the rim, with the triangles' own diagonals (:func:`wetcloth.cloth.triangles`)."""
+    the rim, with the triangles' own diagonals (:func:`wetcloth.cloth.splits_a_to_e`)."""
     cx, cy = float(centre_m[0]), float(centre_m[1])
 
     def under(X, Y):
@@ -211,7 +211,7 @@ def _fingertip_integrals(n: int, h: float, centre_m: np.ndarray, radius_m: float
     touched = under(np.clip(cx, c * h, (c + 1) * h), np.clip(cy, r * h, (r + 1) * h)) & ~whole
     out = np.zeros(n * n)
     a = (r * n + c)[whole]
-    even = ((r + c) % 2 == 0)[whole]  # diagonal a-e (triangles abe, aed); otherwise b-d (abd, bed)
+    even = cloth.splits_a_to_e(r, c)[whole]  # triangles abe, aed; otherwise abd, bed
     third = h * h / 6.0
     for sel, shares in ((even, (2, 1, 1, 2)), (~even, (1, 2, 2, 1))):  # triangles at a, b, d, e
         for corner, share in zip((a[sel], a[sel] + 1, a[sel] + n, a[sel] + n + 1), shares):
@@ -230,7 +230,7 @@ def _fingertip_integrals(n: int, h: float, centre_m: np.ndarray, radius_m: float
             inside = np.clip((radius_m - dx) / ds + 0.5, 0, 1) * np.clip((radius_m - dy) / ds + 0.5, 0, 1)
         else:
             inside = np.clip((radius_m - np.hypot(dx, dy)) / ds + 0.5, 0, 1)
-        ta, ev, zero = tr * n + tc, (tr + tc) % 2 == 0, np.zeros_like(fx)
+        ta, ev, zero = tr * n + tc, cloth.splits_a_to_e(tr, tc), np.zeros_like(fx)
         W = np.zeros(fx.shape + (4,))
         for sel, w in (
                 (ev & (fx >= fy), (1 - fx, fx - fy, zero, fy)),  # triangle a, b, e

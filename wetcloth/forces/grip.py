@@ -37,29 +37,30 @@ class Grip:
         self.n_groups = len(self.k)
         self.n_pinches = len(model.pinches)
         self.n_points = model.n_points
+        # Every model builds disjoint groups of non-negative weights summing to 1 (a mean): a point
+        # feels one group, a rigid lift carries a mean with it, and |w| sums to 1 in a row.
+        assert len(np.unique(self.points)) == len(self.points) and (self.weight >= 0).all()
         dirs = np.array([p.direction for p in model.pinches]).reshape(-1, 3)
         start = np.array([p.start_height_m for p in model.pinches], float)
-        # A rigid lift by l along n moves the group's weighted mean by l n sum_i w_i (weights may be any
-        # linear functional of the points; a mean's sum to 1).
-        self.weight_sum = np.bincount(self.owner, weights=self.weight, minlength=self.n_groups)
-        self.carry = dirs[self.pinch] * self.weight_sum[:, None]  # (Q, 3)
+        self.dirs = dirs[self.pinch]  # (Q, 3) the direction each group's pinch lifts along
         self.start = start[self.pinch]  # (Q,)
+        # (Q, N) the means as one sparse product.
+        self._W = sp.csr_matrix((self.weight, (self.owner, self.points)), shape=(self.n_groups, self.n_points))
         self.base = self.means(np.asarray(model.x_start))
         self.entry_k = self.k[self.owner]  # (G,) each entry's group stiffness
+        self._kw = self.entry_k * self.weight  # (G,) k_q w_i
         size = np.bincount(self.owner, minlength=self.n_groups)
         self.shared = size[self.owner] > 1  # (G,) entries whose group holds several points (a fingertip)
 
     def _scatter(self, values: np.ndarray) -> np.ndarray:
-        """(N, ...) the entries' ``values`` summed per point (a point may be in several groups)."""
-        if values.ndim == 1:
-            return np.bincount(self.points, weights=values, minlength=self.n_points)
-        return np.stack([np.bincount(self.points, weights=values[:, c], minlength=self.n_points)
-                         for c in range(values.shape[1])], axis=1)
+        """(N, ...) the entries' ``values`` at their points, zero elsewhere."""
+        out = np.zeros((self.n_points,) + values.shape[1:])
+        out[self.points] = values
+        return out
 
     def means(self, x: np.ndarray) -> np.ndarray:
         """(Q, 3) each group's weighted mean of ``x`` (positions, or any per-point vectors)."""
-        wx = self.weight[:, None] * x[self.points]
-        return np.stack([np.bincount(self.owner, weights=wx[:, c], minlength=self.n_groups) for c in range(3)], axis=1)
+        return self._W @ x
 
     def lifts(self, pinch_height_m: np.ndarray) -> np.ndarray:
         """(Q,) how far each group's pinch has carried it from the start."""
@@ -67,36 +68,35 @@ class Grip:
 
     def targets(self, pinch_height_m: np.ndarray) -> np.ndarray:
         """(Q, 3) each group's weighted mean of the start positions, lifted rigidly with its pinch."""
-        return self.base + self.lifts(pinch_height_m)[:, None] * self.carry
+        return self.base + self.lifts(pinch_height_m)[:, None] * self.dirs
 
     def group_forces(self, x: np.ndarray, pinch_height_m: np.ndarray) -> np.ndarray:
         """(Q, 3) each group's spring force F_q; point i of the group feels w_i F_q."""
         return self.k[:, None] * (self.targets(pinch_height_m) - self.means(x))
 
     def per_pinch_n(self, x: np.ndarray, pinch_height_m: np.ndarray) -> np.ndarray:
-        """(P, 3) the force each pinch's grip exerts on the cloth (sum_i w_i F_q per group)."""
-        g = self.group_forces(x, pinch_height_m) * self.weight_sum[:, None]
+        """(P, 3) the force each pinch's grip exerts on the cloth (its groups' F_q: the weights sum to 1)."""
+        g = self.group_forces(x, pinch_height_m)
         return np.stack([np.bincount(self.pinch, weights=g[:, c], minlength=self.n_pinches) for c in range(3)], axis=1)
 
     def add_forces(self, x: np.ndarray, pinch_height_m: np.ndarray, f: np.ndarray) -> None:
-        f += self._scatter(self.weight[:, None] * self.group_forces(x, pinch_height_m)[self.owner])
+        f[self.points] += self.weight[:, None] * self.group_forces(x, pinch_height_m)[self.owner]
 
     def stiffness_matvec(self, p: np.ndarray, out: np.ndarray, scale: float) -> None:
         """out += scale * sum_q k_q w_q w_q^T p (the grip's stiffness)."""
-        out += self._scatter((scale * self.entry_k * self.weight)[:, None] * self.means(p)[self.owner])
+        out[self.points] += (scale * self._kw)[:, None] * self.means(p)[self.owner]
 
     def diagonal(self) -> np.ndarray:
-        """(N,) the stiffness's diagonal sum_q k_q w_qi^2, for preconditioners."""
+        """(N,) the stiffness's diagonal k_q w_i^2, for preconditioners."""
         return self._scatter(self.entry_k * self.weight**2)
 
     def row_sums(self) -> np.ndarray:
-        """(N,) the stiffness's absolute row sums sum_q k_q |w_qi| sum_j |w_qj|: Gershgorin."""
-        abs_sum = np.bincount(self.owner, weights=np.abs(self.weight), minlength=self.n_groups)
-        return self._scatter(self.entry_k * np.abs(self.weight) * abs_sum[self.owner])
+        """(N,) the stiffness's absolute row sums k_q w_i sum_j w_j = k_q w_i: Gershgorin."""
+        return self._scatter(self._kw)
 
     def target_load(self, pinch_height_m: np.ndarray) -> np.ndarray:
-        """(N, 3) sum_q k_q w_q T_q: the targets' part of the grip force, for solvers that factor."""
-        return self._scatter((self.entry_k * self.weight)[:, None] * self.targets(pinch_height_m)[self.owner])
+        """(N, 3) k_q w_i T_q: the targets' part of the grip force, for solvers that factor."""
+        return self._scatter(self._kw[:, None] * self.targets(pinch_height_m)[self.owner])
 
     def matrix(self, n_points: int, shared: bool | None = None) -> sp.csr_matrix:
         """(N, N) scalar sum_q k_q w_q w_q^T, for solvers that factor their matrix; only the groups of

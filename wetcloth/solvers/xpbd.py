@@ -297,7 +297,7 @@ class SmallStepsXPBD(Solver):
                     C = grip.means(x) - grip.targets(state.pinch_height_m)
                     dl = -(C + alpha * lam_grip) / (den[:, None] + alpha)
                     lam_grip += dl
-                    np.add.at(x, gp, (self.inv_mass[gp] * gw)[:, None] * dl[own])  # a point may be in several groups
+                    x[gp] += (self.inv_mass[gp] * gw)[:, None] * dl[own]  # the groups are disjoint
             # Contact, friction, velocities.
             hits = self._contact(x, x_prev, v, cand, c_d, c_n, c_x0, clamp, h)
             self.last_contacts = max(self.last_contacts, hits)
@@ -336,7 +336,7 @@ class SmallStepsXPBD(Solver):
         kb = self.kb if self.bending else 1.0
         if grip is not None:
             gp, g_owner, g_w, g_k, g_pinch = grip.points, grip.owner, grip.weight, grip.k, grip.pinch
-            g_base, g_start, g_dir = grip.base, grip.start, grip.carry
+            g_base, g_start, g_dir = grip.base, grip.start, grip.dirs
         else:
             gp, g_owner, g_w, g_k, g_pinch = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0),
                                               np.zeros(0, np.int64))
