@@ -36,6 +36,61 @@ def test_boyle_pv_equals_k_in_every_sealed_pocket_at_every_step():
     assert np.ptp(volumes) > 1e-7  # the volume really changed (by more than 0.1 cm^3)
 
 
+RIM_PATCH = [r * 12 + c for r in (5, 6, 7) for c in (5, 6, 7)]  # a 3 x 3 patch at the centre of a 12 x 12 grid
+RIM_POINT = 6 * 12 + 8  # beside the patch's middle row
+
+
+def _rim_sweep(opening_m, gaps_m):
+    """A flat cloth on the table (resolution 12, the default scene's 5 kPa cap) with ``RIM_PATCH``
+    lifted 1 cm over a pocket held at the cap; ``RIM_POINT`` is raised through ``gaps_m`` in turn.
+    Returns the model and, per gap, the total pressure force along the normal, the point's own
+    force and its rim stiffness."""
+    from wetcloth.forces.contact import update_touching
+
+    sim = make_sim("one_pinch", cloth__resolution=12, air__rim_opening_m=opening_m)
+    m, st, air = sim.model, sim.state, sim.solver.forces.air
+    x = st.x.copy()
+    x[:, 2] = 0.0
+    x[RIM_PATCH, 2] = 0.01
+    st.touching[:] = True
+    out = []
+    for g in gaps_m:
+        x[RIM_POINT, 2] = g
+        d, n = m.collider.query(x)
+        update_touching(st.touching, d, m.touch_gap_m, m.lift_gap_m)
+        st.pocket_air_pa_m3 = st.pocket_air_pa_m3 * 0.0  # no air: the cap lets in P_o - 5 kPa's worth
+        air.update(st, x, d, n, 0.0)
+        assert st.pocket_pressure_pa == pytest.approx([P_O - 5000.0], rel=1e-12)
+        k = dict(zip(air.rim_points.tolist(), air.rim_k.tolist())).get(RIM_POINT, 0.0)
+        out.append((float(air.point_scale.sum()), float(air.point_scale[RIM_POINT]), k))
+    return m, np.array(out)
+
+
+def test_rim_suction_grows_continuously_with_the_gap():
+    """The pocket's suction on its rim (forces/pressure.py, air.rim_opening_m): a rim triangle is loaded
+    in proportion as its highest corner rises from contact.lift_gap_m over the opening. Raising a
+    point beside a lifted patch in steps of delta = 10 um changes the total pressure force by at
+    most 8 delta / opening of one triangle's full load dP A_T (a grid point is a corner of at most 8
+    triangles), where the old law (opening 0) jumps by whole triangles' loads as the point lifts.
+    Past the opening the force is eq. 3.7's, dP times the projected area of every triangle with a
+    lifted corner (relative 1e-9); on the ramp the point's rim stiffness, which implicit Euler takes
+    into its matrix, is the derivative of its own force, -dF/dz (central difference, relative 1e-6)."""
+    gaps, step, opening = np.arange(0.0, 2.5e-3, 1e-5), 1e-5, 5e-4
+    m, smooth = _rim_sweep(opening, gaps)
+    dp, h = -5000.0, m.size_m / 11
+    tri_load = abs(dp) * h * h / 2
+    assert np.abs(np.diff(smooth[:, 0])).max() <= 8 * step / opening * tri_load * (1 + 1e-9)
+    _, switched = _rim_sweep(0.0, gaps)
+    assert np.abs(np.diff(switched[:, 0])).max() >= tri_load * (1 - 1e-9)
+    tris = np.asarray(m.triangles)
+    loaded = np.isin(tris, RIM_PATCH + [RIM_POINT]).any(axis=1).sum()
+    for run in (smooth, switched):
+        assert run[-1, 0] == pytest.approx(dp * loaded * h * h / 2, rel=1e-9)
+    g0, eps = m.lift_gap_m + opening / 2, 1e-7
+    _, mid = _rim_sweep(opening, [g0 - eps, g0, g0 + eps])
+    assert mid[1, 2] > 0 and mid[1, 2] == pytest.approx(-(mid[2, 1] - mid[0, 1]) / (2 * eps), rel=1e-6)
+
+
 def _piston(v0_cm3, integrator, lift_m=0.005, **extra):
     """Sealed piston: the rim held on the table, every interior point lifted as one rigid piece."""
     n = 12

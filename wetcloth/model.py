@@ -101,6 +101,7 @@ class Model:
     leak_conductance_m3_s_pa: float
     entry_pressure_pa: float
     floor_film_m: float
+    rim_opening_m: float
     # solver
     integrator: str
     dt_s: float
@@ -402,6 +403,7 @@ def build_model(scene: dict) -> Model:
         leak_conductance_m3_s_pa=air["leak_conductance"],
         entry_pressure_pa=air["entry_pressure_pa"],
         floor_film_m=air["floor_film_m"],
+        rim_opening_m=air["rim_opening_m"],
         integrator=integrator,
         dt_s=dt,
         cg_tolerance=sol["cg_tolerance"],

@@ -94,6 +94,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "entry_pressure_pa": _f(INF, 0.0, INF, "suction at which air breaks in through the wet rim (inf: sealed)", lo_open=True),
         "atmospheric_pressure_pa": _f(101325.0, 0.0, 1e7, "outside pressure P_o", lo_open=True),
         "floor_film_m": _f(2e-5, 0.0, 1e-2, "volume floor: a film this thick over a pocket's area (Boyle's law stays finite)", lo_open=True),
+        "rim_opening_m": _f(5e-4, 0.0, 0.05, "under suction a rim triangle's air load grows from 0 to full as its "
+                            "highest corner rises this far above contact.lift_gap_m (the wet rim fills thinner gaps; "
+                            "0: full at once, and the rim chatters)"),
         "seal_width_m": _f(0.01, 0.0, 1.0, "a contact band narrower than this (and never less than two grid points) "
                            "does not seal: the lifted regions either side are one pocket"),
     },

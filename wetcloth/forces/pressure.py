@@ -34,10 +34,14 @@ Each step:
 6. P = K / max(V, V_floor) (eq. 3.8, 3.9), V_floor a thin film over the
    pocket's area, so a collapsed pocket that still holds air pushes hard but
    finitely.
-7. The force on point i is (P - P_o) dV/dx_i (eq. 3.7 written as the gradient
-   of the gap volume): along the object's normal at i, with S_i the point's
-   share (a third) of its pocket triangles' projected areas. Not along the
-   cloth's own normal, which turns with a fold and drives it further.
+7. The force on point i is (P - P_o) S_i n_i (eq. 3.7; dV/dx_i, the gradient
+   of the gap volume, in the pocket's interior): along the object's normal at
+   i, with S_i the point's share (a third) of its pocket triangles' loaded
+   areas. Not along the cloth's own normal, which turns with a fold and drives
+   it further. Under suction a rim triangle's load grows with its gap
+   (:meth:`AirPockets._rim_load`, ``air.rim_opening_m``): the wet rim's water
+   fills the thinnest gaps, and a load that switched on with a corner's
+   touching flag made the rim chatter between touching and lifted.
 """
 
 from __future__ import annotations
@@ -88,6 +92,9 @@ class AirPockets:
         self.grad_points_unique = True
         self.grad_pair = np.zeros(0, np.int64)  # (3 T_pocket,) pair of each pocket-triangle corner
         self.stiffness = np.zeros(0)  # (M,) K / V^2 (>= 0), the rank-one stiffness of each sealed pocket
+        self.rim_points = np.zeros(0, np.int64)  # points whose own rise opens a rim triangle (_rim_load)
+        self.rim_k = np.zeros(0)  # their normal stiffness (N/m)
+        self.rim_n = np.zeros((0, 3))  # the object's normal there
 
     # -- topology ---------------------------------------------------------
     def _components(self, lifted: np.ndarray) -> tuple[np.ndarray, int]:
@@ -143,7 +150,7 @@ class AirPockets:
         label, M = self._labels(~state.touching)
         vol, area, area_t = self._measure(state.x, d, n, M)
         state.air_trapped_pa_m3 = state.air_entered_pa_m3 = state.air_vented_pa_m3 = 0.0
-        self._finish(state, n, label, vol, area, self.P_o * vol, np.zeros(M), 0.0, area_t)
+        self._finish(state, n, d, label, vol, area, self.P_o * vol, np.zeros(M), 0.0, area_t)
 
     def _lifted(self, state) -> np.ndarray:
         """Points over a pocket: the lifted ones, plus those of a sealed pocket that
@@ -178,9 +185,9 @@ class AirPockets:
             was_sealed = state.pocket_sealed[o]
             K_sealed = np.bincount(w, weights=np.where(was_sealed, old_K[o] * frac, 0.0), minlength=M)
             K_open = np.bincount(w, weights=np.where(was_sealed, 0.0, old_K[o] * frac), minlength=M)
-        self._finish(state, n, label, vol, area, K_sealed, K_open, dt_s, area_t)
+        self._finish(state, n, d, label, vol, area, K_sealed, K_open, dt_s, area_t)
 
-    def _finish(self, state, n, label, vol, area, K_sealed, K_open, dt_s, area_t):
+    def _finish(self, state, n, d, label, vol, area, K_sealed, K_open, dt_s, area_t):
         """Open or sealed, the ledger of air flows, leak and entry, then pressure and force data.
 
         ``K_sealed`` and ``K_open`` are the air each new pocket inherits from old sealed
@@ -219,13 +226,14 @@ class AirPockets:
         has = label >= 0
         dp_point[has] = P[label[has]] - self.P_o
         state.point_dp_pa = dp_point
-        # Force scale per point: sum over its pocket triangles of (P - P_o) A_T / 3.
+        # Force scale per point: sum over its pocket triangles of (P - P_o) A_T / 3, A_T the loaded area.
         tri_label, flat = self.pocket_tri_label, self.pocket_tri_flat
         dp_t = P[tri_label] - self.P_o
-        self.point_scale = np.bincount(flat, weights=np.repeat(dp_t * area_t / 3.0, 3), minlength=self.N)
-        # Volume gradient dV_k/dx_i of each (point, pocket) pair, along the object's normal:
-        # for the implicit solver's rank-one terms and the explicit step's stiffness bound.
-        share = np.bincount(self.grad_pair, weights=np.repeat(area_t / 3.0, 3), minlength=len(self.grad_point))
+        load_t = self._rim_load(d, n, dp_t, area_t)
+        self.point_scale = np.bincount(flat, weights=np.repeat(dp_t * load_t / 3.0, 3), minlength=self.N)
+        # Volume gradient dV_k/dx_i of each (point, pocket) pair, along the object's normal, over the
+        # loaded areas: for the implicit solver's rank-one terms and the explicit step's stiffness bound.
+        share = np.bincount(self.grad_pair, weights=np.repeat(load_t / 3.0, 3), minlength=len(self.grad_point))
         self.grad = share[:, None] * n[self.grad_point]
         # dP/dV = -K / V^2 while the volume is above its floor; zero on the floor. Kept while
         # the entry pressure holds P: the valve lets air through one way only, so a capped
@@ -233,17 +241,60 @@ class AirPockets:
         # cloth over a capped pocket is thrown from one cap to the other step by step).
         self.stiffness = np.where(sealed & (vol > m.floor_film_m * area), K / v_eff**2, 0.0)
 
+    def _rim_load(self, d: np.ndarray, n: np.ndarray, dp_t: np.ndarray, area_t: np.ndarray) -> np.ndarray:
+        """The area of each pocket triangle that the pocket's air loads, and the rim's stiffness.
+
+        Under suction a triangle is loaded in proportion as its highest corner rises
+        from ``contact.lift_gap_m`` to ``lift_gap_m + air.rim_opening_m``: where the gap
+        is thinner the wet rim's water fills it, not the pocket's air. A triangle joins
+        a pocket when its first corner lifts (at lift_gap_m, loaded 0) and leaves it when
+        its last corner touches down (below lift_gap_m, loaded 0), so the suction on a
+        rim point grows and fades with its gap instead of switching on and off with its
+        flag (the switch made the rim chatter between touching and lifted). A pocket
+        above the atmosphere loads its whole triangles: its air pushes the rim open.
+
+        Sets ``rim_points``, ``rim_k`` and ``rim_n``: the highest corner of a triangle
+        on the ramp feels its own pull grow as it rises, a normal stiffness
+        -dp A_T / (3 opening) that the implicit solver takes implicitly (the other
+        corners' share of that derivative stays explicit; they are the lower ones, as a
+        rule held by contact).
+        """
+        m = self.m
+        opening = m.rim_opening_m
+        self.rim_points, self.rim_k, self.rim_n = np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3))
+        if opening <= 0 or not len(area_t):
+            return area_t
+        gaps = d[self.pocket_tris]
+        top = gaps.argmax(axis=1)
+        rise = (gaps[np.arange(len(top)), top] - m.lift_gap_m) / opening
+        suction = dp_t < 0.0
+        ramp = suction & (rise > 0.0) & (rise < 1.0)
+        if ramp.any():
+            k = np.bincount(self.pocket_tris[ramp, top[ramp]], weights=-dp_t[ramp] * area_t[ramp] / (3.0 * opening),
+                            minlength=self.N)
+            self.rim_points = np.flatnonzero(k > 0.0)
+            self.rim_k = k[self.rim_points]
+            self.rim_n = n[self.rim_points]
+        return area_t * np.where(suction, np.clip(rise, 0.0, 1.0), 1.0)
+
+    def rim_blocks(self) -> tuple[np.ndarray, np.ndarray]:
+        """The rim's stiffness as 3 x 3 blocks k_i n_i n_i^T on the diagonal (:meth:`_rim_load`):
+        the points and (R, 3, 3) blocks, for the implicit solver's matrix."""
+        return self.rim_points, self.rim_k[:, None, None] * self.rim_n[:, :, None] * self.rim_n[:, None, :]
+
     def add_forces(self, n: np.ndarray, f: np.ndarray) -> None:
         """F_i = (P - P_o) S_i n_i (thesis eq. 3.7 as the gradient of the gap volume)."""
         f += self.point_scale[:, None] * n
 
     def stable_omega2(self, mass_kg: np.ndarray) -> float:
-        """Largest squared frequency of the pockets' rank-one stiffness, for the explicit step size."""
+        """Largest squared frequency of the pockets' rank-one stiffness and of the rim's, for the explicit
+        step size."""
+        rim = float((self.rim_k / mass_kg[self.rim_points]).max()) if len(self.rim_k) else 0.0
         if not len(self.stiffness) or not self.stiffness.any():
-            return 0.0
+            return rim
         w = np.bincount(self.grad_label, weights=(self.grad**2).sum(axis=1) / mass_kg[self.grad_point],
                         minlength=len(self.stiffness))
-        return float((self.stiffness * w).max())
+        return max(float((self.stiffness * w).max()), rim)
 
     def rank_one_matvec(self, p: np.ndarray, out: np.ndarray, scale: float) -> None:
         """out += scale * sum_k (K_k / V_k^2) g_k (g_k . p), the pockets' stiffness in the implicit system."""

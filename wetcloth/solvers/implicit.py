@@ -7,9 +7,10 @@ into a CSR pattern fixed at start-up: only its values change per step), the
 constant bending matrix, the air drag, and, applied matrix-free, the grip's
 rank-one stiffness k w w^T per pinch and the rank-one
 Boyle stiffness (K / V^2) g g^T of each sealed pocket, g = dV/dx: the stiff
-part of the pressure when a pocket holding air is squeezed. The pressure
-difference times the volume's curvature, adhesion and friction stay explicit
-(they are bounded).
+part of the pressure when a pocket holding air is squeezed, and the rim's
+normal stiffness (a rim triangle's suction grows with its gap over
+``air.rim_opening_m``, forces/pressure.py). The pressure difference times the
+volume's curvature, adhesion and friction stay explicit (they are bounded).
 
 Constraints enter the conjugate-gradient solve through Baraff & Witkin's
 filter: pinched points are fully prescribed, and points in contact (those
@@ -93,6 +94,10 @@ class ImplicitEuler(Solver):
         self.data[self.s_ij] -= H.ravel()
         self.data[self.s_ji] -= H.ravel()  # the blocks are symmetric
         self.data[self.s_diag] += (self.forces.springs.B_abs @ H).ravel()
+        if self.forces.air is not None:  # the rim's normal stiffness, 3 x 3 blocks on the diagonal
+            pts, blocks = self.forces.air.rim_blocks()
+            if len(pts):
+                self.data[self.s_diag.reshape(-1, 9)[pts]] += dt_s * dt_s * blocks.reshape(-1, 9)
 
     def _matvec(self, p: np.ndarray, dt_s: float) -> np.ndarray:
         out = (self.A @ p.ravel()).reshape(-1, 3)
