@@ -207,39 +207,64 @@ def test_a_closing_pocket_keeps_its_air():
 def test_air_is_conserved_through_merges_splits_and_vents():
     """The total air K of the sealed pockets changes only through the rim and the free edge: at every
     step, sum K = K(0) + trapped + entered - vented (relative 1e-9 of the largest amount), over a run
-    in which two vacuum pockets are born, merge and split again, air breaks in past the 5 kPa entry
-    pressure, and the merged pocket vents at the free edge."""
+    in which two vacuum pockets are born, air breaks in past the 5 kPa entry pressure, they merge,
+    the merged pocket is split in two by pressing a band four points wide flat across it (as a
+    ruler would; it shares its air by volume), and the pockets merge again and vent at the free edge."""
     sim = make_sim("real_two_pinch_0cm3", cloth__resolution=14, pull__speed_m_s=0.2, pull__height_m=0.12,
                    pull__points=[[0.25, 0.5], [0.75, 0.5]], solver__integrator="implicit")
     st = sim.state
+    u = np.asarray(sim.model.uv)[:, 0]
+    band = np.abs(u - 0.5) < 0.12
     K0 = _sealed_air(st)
     scale = max(K0, 1e-12)
-    ups = downs = 0
-    prev = int(st.pocket_sealed.sum())
+    counts = [int(st.pocket_sealed.sum())]
+    pressed = False
+
+    def check():
+        nonlocal scale
+        scale = max(scale, _sealed_air(st), abs(_ledger(st)))
+        assert _sealed_air(st) == pytest.approx(K0 + _ledger(st), abs=1e-9 * scale)
+        if int(st.pocket_sealed.sum()) != counts[-1]:
+            counts.append(int(st.pocket_sealed.sum()))
+
     for _ in range(300):
         sim.step()
         assert sim.finite
-        scale = max(scale, _sealed_air(st), abs(_ledger(st)))
-        assert _sealed_air(st) == pytest.approx(K0 + _ledger(st), abs=1e-9 * scale)
-        count = int(st.pocket_sealed.sum())
-        ups += count > prev
-        downs += count < prev
-        prev = count
-    assert ups >= 2 and downs >= 2  # pockets were born or split, and merged or vented
+        check()
+        if not pressed and counts == [0, 2, 1]:  # merged: press the band flat, and look at once
+            K_merged = _sealed_air(st)
+            st.x[band, 2] = 0.0
+            st.v[band] = 0.0
+            d, n = sim.solver.contact_geometry(st)
+            sim.solver.forces.air.update(st, st.x, d, n, 0.0)
+            check()
+            assert counts[-1] == 2  # the press split the pocket, which shares its air by volume
+            K, V = st.pocket_air_pa_m3[st.pocket_sealed], st.pocket_volume_m3[st.pocket_sealed]
+            assert K == pytest.approx(K_merged * V / V.sum(), rel=1e-12)
+            pressed = True
+    assert pressed and counts[3] == 2 and 1 in counts[4:] and counts[-1] == 0  # split, merged again, vented
     assert st.air_entered_pa_m3 > 0.0  # air broke in at the rim
-    assert st.air_vented_pa_m3 > 0.0 and prev == 0  # and the pocket opened to the free edge
+    assert st.air_vented_pa_m3 > 0.0  # and the pocket opened to the free edge
 
 
 # -- the step and the grid -----------------------------------------------------------------------------
 
-def _default_scene_at(resolution, integrator, dt_fraction=1.0, scene="one_pinch", seconds=1.5):
+def _summaries(resolution, integrator, dt_fraction=1.0, scene="one_pinch", instants=(1.5,)):
+    """The scene's summary at each of ``instants`` (seconds, ascending) of one run."""
     from wetcloth.model import DEFAULT_DT_S
 
     sim = make_sim(scene, cloth__resolution=resolution, solver__integrator=integrator,
                    solver__dt_s=DEFAULT_DT_S[integrator] * dt_fraction)
-    sim.advance(seconds, record=False)
-    assert sim.finite
-    return sim.summary()
+    out = []
+    for t in instants:
+        sim.advance(t - sim.state.t_s, record=False)
+        assert sim.finite
+        out.append(sim.summary())
+    return out
+
+
+def _default_scene_at(resolution, integrator, dt_fraction=1.0, scene="one_pinch", seconds=1.5):
+    return _summaries(resolution, integrator, dt_fraction, scene, (seconds,))[0]
 
 
 def _agree(runs, rel):
