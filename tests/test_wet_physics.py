@@ -238,15 +238,19 @@ def test_parameter_box_corners_stay_finite_and_bounded(wetness, air_cm3, height_
 
 
 FINE_CORNERS = [(1.0, 0.0, 0.30), (1.0, 2000.0, 0.30), (1.0, 2000.0, 0.0), (0.0, 0.0, 0.30)]
+# Symplectic Euler's step follows the stiffness by construction (the explicit bound), and 50 x 50 costs
+# it tens of thousands of substeps: in the quick suite it runs the two wet extremes, full vacuum
+# pulled tall and the most air squeezed flat; the slow box below runs it at every corner.
+SYMPLECTIC_FINE = {(1.0, 0.0, 0.30), (1.0, 2000.0, 0.0)}
 
 
-@pytest.mark.parametrize("integrator", INTEGRATORS)
-@pytest.mark.parametrize("wetness,air_cm3,height_m", FINE_CORNERS)
+@pytest.mark.parametrize("wetness,air_cm3,height_m,integrator",
+                         [(*c, i) for c in FINE_CORNERS for i in INTEGRATORS if i != "symplectic" or c in SYMPLECTIC_FINE])
 def test_parameter_box_at_the_finest_grid(wetness, air_cm3, height_m, integrator):
     """Stability at the finest grid (50 x 50, the thesis's 2500 points): the harshest corners (the
     tallest pull wet and dry, the most trapped air squeezed flat) stay finite and bounded while
-    the pinch rises at 3 m/s to its height. The whole box (8 corners, both integrators)
-    at 50 x 50 runs with `pytest -m slow` (14 minutes on two cores)."""
+    the pinch rises at 3 m/s to its height. The whole box (8 corners, every integrator)
+    at 50 x 50 runs with `pytest -m slow`."""
     _box_corner(50, wetness, air_cm3, height_m, integrator, speed_m_s=3.0, seconds=0.15)
 
 
