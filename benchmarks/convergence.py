@@ -17,7 +17,7 @@ import json
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 
 SCENES = ("one_pinch", "thesis_one_pinch_400cm3")
 FIELDS = ("lifted_area_cm2", "gap_volume_cm3", "pull_force_n")
@@ -54,7 +54,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--resolutions", type=int, nargs="*", default=[20, 30, 40, 50])
     ap.add_argument("--steps", type=float, nargs="*", default=[1.0, 0.5, 0.25],
-                    help="step sizes as fractions of each integrator's default, at --step-resolution")
+                    help="step sizes as fractions of each integrator's default, at --step-resolution "
+                         "(none: no step runs)")
     ap.add_argument("--step-resolution", type=int, default=30)
     ap.add_argument("--integrators", nargs="*", default=None, help="default: the scene's default integrator")
     ap.add_argument("--scenes", nargs="*", default=list(SCENES))
@@ -79,13 +80,21 @@ def main(argv=None) -> int:
             g = [(scene, {"solver.integrator": integ, "cloth.resolution": n}, times) for n in a.resolutions]
             groups.append(("resolution", scene, integ, len(jobs), len(g)))
             jobs += g
-    for integ in integrators:
+    for integ in integrators if a.steps else ():
         g = [("one_pinch", {"solver.integrator": integ, "cloth.resolution": a.step_resolution,
                             "solver.dt_s": DEFAULT_DT_S[integ] * f}, times) for f in a.steps]
         groups.append(("step", "one_pinch", integ, len(jobs), len(g)))
         jobs += g
+    results = [None] * len(jobs)
+    t0 = time.perf_counter()
     with ProcessPoolExecutor(max(1, a.workers)) as ex:
-        results = list(ex.map(run, jobs))
+        futures = {ex.submit(run, job): k for k, job in enumerate(jobs)}
+        for done, fut in enumerate(as_completed(futures), 1):  # progress on stderr, the table on stdout
+            k = futures[fut]
+            results[k] = fut.result()
+            scene, overrides, _ = jobs[k]
+            print(f"[{done}/{len(jobs)}] {scene} {' '.join(f'{o}={v}' for o, v in overrides.items())}: "
+                  f"{results[k][-1]['wall_s']:.0f} s (elapsed {time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
     if a.json:
         for run_rows in results:
             for r in run_rows:
