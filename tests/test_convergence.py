@@ -282,16 +282,13 @@ def _check_step_convergence(resolution, integrator):
 
 _NOT_YET = {
     "symplectic": "issue 6, open: at resolution 12 the report interval 1/600, 1/1200, 1/2400 s (which moves "
-                  "the stable substep a little) gives a lifted area of 144 / 183 / 169 cm2: the rim's stick-slip "
-                  "makes the outcome depend on the path, and one cell is 7 cm2 here",
+                  "the stable substep a little) gives lifted areas of 182.8 / 181.7 / 171.9 cm2, gaps of 155.8 / "
+                  "157.0 / 156.6 cm3 and pulls of 38.77 / 42.02 / 41.45 N at 1.5 s (6.3 and 8.4% apart; one sealed "
+                  "pocket each): the rim's stick-slip makes the outcome depend on the path, and one cell is 7 cm2 here",
     "xpbd": "issue 6 and 7, open: xpbd converges at first order with a large constant on the default scene "
-            "(lifted area 300 / 243 / 191 cm2, pull 9.2 / 21.6 / 34.2 N at 1/60, 1/120, 1/240 s with 20 "
-            "substeps; implicit 148 cm2, 49 N): one Gauss-Seidel pass a substep cannot hold the suction "
+            "(lifted area 282.9 / 238.9 / 203.6 cm2, pull 8.89 / 20.90 / 29.76 N at 1/60, 1/120, 1/240 s with 20 "
+            "substeps; implicit 156.9 cm2, 54.9 N): one Gauss-Seidel pass a substep cannot hold the suction "
             "(README, integrators)",
-    "implicit-30": "issue 6, open: at resolution 30, 1 / 0.5 / 0.25 ms give 110.2 / 109.3 / 111.3 cm2, "
-                   "105.5 / 105.8 / 104.5 cm3 and 34.88 / 37.11 / 38.44 N at 1.5 s (one sealed pocket each): the "
-                   "pull moves 10% over the steps in the hold after the pull, as the rim creeps while air enters "
-                   "at the cap; at 1.0 s it agrees within 3.7% (the test below)",
 }
 
 
@@ -317,27 +314,23 @@ def test_symplectic_report_interval_leaves_the_default_scene_unchanged():
     _check_step_convergence(12, "symplectic")
 
 
+# The end of the default scene's pull (the pinch reaches its height) and half a second of hold after it.
+END_OF_PULL_AND_HOLD = (1.0, 1.5)
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=_NOT_YET["implicit-30"])
 def test_default_scene_converges_with_the_step_at_resolution_30():
-    """Step convergence at the default resolution 30, implicit Euler (1, 0.5 and 0.25 ms): see
-    :func:`_check_step_convergence`."""
-    _check_step_convergence(30, "implicit")
+    """Step convergence at the default resolution 30, implicit Euler (1, 0.5 and 0.25 ms), at the
+    end of the pull (1.0 s) and after the hold (1.5 s): see :func:`_check_step_convergence`."""
+    runs = [_summaries(30, "implicit", f, instants=END_OF_PULL_AND_HOLD) for f in (1.0, 0.5, 0.25)]
+    for k in range(len(END_OF_PULL_AND_HOLD)):
+        _agree([r[k] for r in runs], 0.05)
 
 
-@pytest.mark.slow
-def test_default_scene_converges_with_the_step_at_the_end_of_the_pull():
-    """Resolution 30, implicit Euler at its default step (1 ms), half and a quarter of it, at 1.0 s
-    (the pinch reaches its height): lifted area, gap volume and pull force agree within 5%, and all
-    stay sealed or all vent."""
-    _agree([_default_scene_at(30, "implicit", f, seconds=1.0) for f in (1.0, 0.5, 0.25)], 0.05)
-
-
-def _check_grid_convergence(resolutions, scene, integrator, seconds=1.5):
+def _check_grid_convergence(runs):
     """Refining the grid converges: the change of lifted area, gap volume and pull force from the
     second finest to the finest grid is under 5%, and smaller than from the coarsest to the next (or
     under 1%, converged already); every grid keeps the same outcome (sealed or vented)."""
-    runs = [_default_scene_at(n, integrator, scene=scene, seconds=seconds) for n in resolutions]
     assert len({r["sealed_pockets"] > 0 for r in runs}) == 1, [r["sealed_pockets"] for r in runs]
     for key in ("lifted_area_cm2", "gap_volume_cm3", "pull_force_n"):
         v = [r[key] for r in runs]
@@ -345,27 +338,14 @@ def _check_grid_convergence(resolutions, scene, integrator, seconds=1.5):
         assert fine < 0.05 and (fine < coarse or fine < 0.01), (key, v)
 
 
-_GRID_NOT_YET = ("issue 6, open: implicit 1 ms at 20/30/40/50 gives, at 1.5 s, lifted areas 138.9/110.2/102.5/105.7 "
-                 "cm2, gap volumes 128.9/105.5/95.7/99.7 cm3 and pulls 36.65/34.88/36.90/33.29 N (40 to 50: +3.1/"
-                 "+4.2/-9.8%; one sealed pocket each). At 1.0 s, the end of the pull, they converge (the test "
-                 "below); in the hold after it the tent recoils or creeps as air breaks in at the cap, and the "
-                 "pocket's pressure (4.2 to 4.9 kPa below the atmosphere) follows the rim's stick-slip "
-                 "(README, convergence)")
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("scene", [pytest.param("one_pinch", marks=pytest.mark.xfail(strict=True, reason=_GRID_NOT_YET)),
-                                   "thesis_one_pinch_400cm3"])
+@pytest.mark.parametrize("scene", ["one_pinch", "thesis_one_pinch_400cm3"])
 def test_grid_convergence_20_to_50(scene):
-    """Resolutions 20, 30, 40, 50 with implicit Euler at 1 ms, at 1.5 s: see :func:`_check_grid_convergence`."""
-    _check_grid_convergence([20, 30, 40, 50], scene, "implicit")
-
-
-@pytest.mark.slow
-def test_default_scene_converges_with_the_grid_at_the_end_of_the_pull():
-    """The default scene at 1.0 s, when the pinch reaches its height, resolutions 20 to 50 with
-    implicit Euler at 1 ms: see :func:`_check_grid_convergence`."""
-    _check_grid_convergence([20, 30, 40, 50], "one_pinch", "implicit", seconds=1.0)
+    """Resolutions 20, 30, 40, 50 with implicit Euler at 1 ms, at the end of the pull (1.0 s) and
+    after the hold (1.5 s): see :func:`_check_grid_convergence`."""
+    runs = [_summaries(n, "implicit", scene=scene, instants=END_OF_PULL_AND_HOLD) for n in (20, 30, 40, 50)]
+    for k in range(len(END_OF_PULL_AND_HOLD)):
+        _check_grid_convergence([r[k] for r in runs])
 
 
 # -- the fingertip ----------------------------------------------------------------------------------------
