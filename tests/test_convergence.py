@@ -284,7 +284,10 @@ _NOT_YET = {
     "symplectic": "issue 6, open: at resolution 12 the report interval 1/600, 1/1200, 1/2400 s (which moves "
                   "the stable substep a little) gives lifted areas of 182.8 / 181.7 / 171.9 cm2, gaps of 155.8 / "
                   "157.0 / 156.6 cm3 and pulls of 38.77 / 42.02 / 41.45 N at 1.5 s (6.3 and 8.4% apart; one sealed "
-                  "pocket each): the rim's stick-slip makes the outcome depend on the path, and one cell is 7 cm2 here",
+                  "pocket each). The hold is not at rest: after the pinch stops the tent rings at about 290 Hz "
+                  "(fastest point 1.24 m/s on average over the hold, implicit 0.001 m/s) and the ringing ratchets "
+                  "air in at the cap; the pressure force, along the normal only, does work the air does not "
+                  "(test_wet_physics.py::test_pressure_force_does_the_work_of_the_air[in_plane])",
     "xpbd": "issue 6 and 7, open: xpbd converges at first order with a large constant on the default scene "
             "(lifted area 282.9 / 238.9 / 203.6 cm2, pull 8.89 / 20.90 / 29.76 N at 1/60, 1/120, 1/240 s with 20 "
             "substeps; implicit 156.9 cm2, 54.9 N): one Gauss-Seidel pass a substep cannot hold the suction "

@@ -91,6 +91,60 @@ def test_rim_suction_grows_continuously_with_the_gap():
     assert mid[1, 2] > 0 and mid[1, 2] == pytest.approx(-(mid[2, 1] - mid[0, 1]) / (2 * eps), rel=1e-6)
 
 
+_IN_PLANE_WORK = (
+    "issue 6, open: the pressure force is along the object's normal only (eq. 3.7 as dV/dz), while the "
+    "prism volume also changes with the triangles' projected areas as the cloth moves in the plane; the "
+    "force field then has a curl and does work the air does not. In the default scene at resolution 12, "
+    "symplectic Euler, 1.0 to 1.1 s, the air force does +15.1 mJ of work on the cloth where the sum of "
+    "(P - P_o) dV is -15.3 mJ, and the tent rings at about 290 Hz (points up to 2.5 m/s) through the hold. "
+    "With the in-plane part added (prototyped) the two agree within 1e-3 mJ, but the suction then draws the "
+    "rim inward and the default scene vents at resolution 12 (symplectic at 0.88 s, implicit by 1.5 s): a change of "
+    "the model of its own")
+
+
+@pytest.mark.parametrize("motion", ["normal", pytest.param("in_plane", marks=pytest.mark.xfail(
+    strict=True, reason=_IN_PLANE_WORK))])
+def test_pressure_force_does_the_work_of_the_air(motion):
+    """Work of the air (isothermal ideal gas): moving the cloth by delta, the pressure force does the
+    work (P - P_o) dV that the pocket's air does on it, dV the change of the pocket's gap volume
+    (central difference; relative 1e-6 of |(P - P_o) dV|), so that the air's energy is a potential and
+    the force cannot feed a motion of the cloth. A cone-shaped tent 3 cm high and 10 cm in radius over a
+    pocket at the 5 kPa cap, resolution 12; delta moves the points more than 5 mm off the table (whose
+    triangles are fully loaded) 1 um in random directions: along the object's normal (eq. 3.7) or in
+    its plane."""
+    from wetcloth.forces.contact import update_touching
+
+    def cone(u, v):
+        return np.maximum(0.03 * (1.0 - 0.3 * np.hypot(u - 0.5, v - 0.5) / 0.1), 0.0)
+
+    sim = make_sim("one_pinch", cloth__resolution=12)
+    m, st, air = sim.model, sim.state, sim.solver.forces.air
+    d, n = m.collider.query(st.x)
+    s = np.linspace(0.0, 1.0, 12)
+    v, u = np.meshgrid(s, s, indexing="ij")
+    x = st.x + (cone(u.ravel(), v.ravel()) - d)[:, None] * n
+    d, n = m.collider.query(x)
+    update_touching(st.touching, d, m.touch_gap_m, m.lift_gap_m)
+    st.pocket_air_pa_m3 = st.pocket_air_pa_m3 * 0.0  # the cap lets in P_o - 5 kPa's worth
+    air.update(st, x, d, n, 0.0)
+    assert len(st.pocket_sealed) == 1 and st.pocket_sealed[0]
+    dp = float(st.pocket_pressure_pa[0]) - P_O
+    force = air.point_scale[:, None] * n
+    moved = d > 5e-3
+    delta = np.random.default_rng(6).normal(size=x.shape) * 1e-6 * moved[:, None]
+    normal = (delta * n).sum(axis=1)[:, None] * n
+    delta = normal if motion == "normal" else delta - normal
+
+    def volume(y):
+        trial = st.copy()
+        air.update(trial, y, *m.collider.query(y), 0.0)
+        return float(trial.pocket_volume_m3[0])
+
+    air_work = dp * (volume(x + delta) - volume(x - delta)) / 2.0
+    assert abs(air_work) > 1e-12  # the motion changes the volume
+    assert float((force * delta).sum()) == pytest.approx(air_work, rel=1e-6)
+
+
 def _piston(v0_cm3, integrator, lift_m=0.005, **extra):
     """Sealed piston: the rim held on the table, every interior point lifted as one rigid piece."""
     n = 12
