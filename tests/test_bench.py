@@ -187,3 +187,26 @@ def test_convergence_script_reports_each_instant():
         assert rows[2][key] == s[key], key
     bad = subprocess.run([sys.executable, str(script), "--seconds", "1", "--at", "2"], capture_output=True, text=True)
     assert bad.returncode == 2 and "--at 2.0" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_air_work_script_prints_a_row_per_interval_and_refuses_bad_input():
+    """`benchmarks/air_work.py`: one table row per interval, with both works finite; a bad override,
+    a dry scene and a reversed interval exit 2 with one line that names what was wrong."""
+    import subprocess
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parent.parent / "benchmarks" / "air_work.py"
+
+    def run(*args):
+        return subprocess.run([sys.executable, str(script), "--resolution", "6", *args], capture_output=True,
+                              text=True, timeout=300)
+
+    ok = run("--from", "0.05", "--to", "0.15", "--every", "0.05")
+    assert ok.returncode == 0, ok.stderr
+    rows = [line.split("|")[1:-1] for line in ok.stdout.splitlines() if line.startswith("| 0.")]
+    assert [(float(r[0]), float(r[1])) for r in rows] == [(0.05, 0.1), (0.1, 0.15)]
+    assert all(math.isfinite(float(r[2])) and math.isfinite(float(r[3])) for r in rows)
+    for args, fragment in [(("--set", "cloth.wetness=2"), "cloth.wetness"), (("--scene", "dry_one_pinch"), "no air"),
+                           (("--from", "1", "--to", "0.5"), "--from")]:
+        bad = run(*args)
+        assert bad.returncode == 2 and fragment in bad.stderr and "Traceback" not in bad.stderr, (args, bad.stderr)
