@@ -15,6 +15,18 @@ def make_sim(scene=None, **overrides) -> Simulation:
     return Simulation.from_scene(scene, {k.replace("__", "."): v for k, v in overrides.items()})
 
 
+def cloth_over_table(resolution, gap_of_uv, scene=None) -> Simulation:
+    """``scene`` (a 30 cm cloth flat on the table) at ``resolution`` with its gap set to
+    ``gap_of_uv(u, v)`` (u, v in [0, 1], u along a row of the grid)."""
+    sim = make_sim(scene, cloth__resolution=resolution)
+    m, st = sim.model, sim.state
+    d, n = m.collider.query(st.x)
+    s = np.linspace(0.0, 1.0, resolution)
+    v, u = np.meshgrid(s, s, indexing="ij")
+    st.x = st.x + (gap_of_uv(u.ravel(), v.ravel()) - d)[:, None] * n
+    return sim
+
+
 @pytest.fixture(params=INTEGRATORS)
 def integrator(request):
     return request.param

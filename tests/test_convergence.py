@@ -15,7 +15,7 @@ from wetcloth.forces.adhesion import adhesion_energy_j
 from wetcloth.forces.bending import bending_energy_j
 from wetcloth.forces.gravity import gravity_energy_j
 
-from conftest import INTEGRATORS, make_sim
+from conftest import cloth_over_table, INTEGRATORS, make_sim
 
 P_O = 101325.0
 G = 9.8
@@ -32,17 +32,6 @@ def _ledger(state) -> float:
 
 # -- the lifted area --------------------------------------------------------------------------------------
 
-def _cloth_over_table(resolution, gap_of_uv):
-    """A flat 30 cm cloth on the table with its gap set to ``gap_of_uv(u, v)`` (u, v in [0, 1])."""
-    sim = make_sim(None, cloth__resolution=resolution)
-    m, st = sim.model, sim.state
-    d, n = m.collider.query(st.x)
-    s = np.linspace(0.0, 1.0, resolution)
-    v, u = np.meshgrid(s, s, indexing="ij")
-    st.x = st.x + (gap_of_uv(u.ravel(), v.ravel()) - d)[:, None] * n
-    return m, st
-
-
 @pytest.mark.parametrize("resolution", [11, 20, 37])
 def test_lifted_area_is_exact_for_a_linear_gap(resolution):
     """The lifted area interpolates the gap linearly over each triangle: for a gap rising linearly
@@ -50,7 +39,8 @@ def test_lifted_area_is_exact_for_a_linear_gap(resolution):
     times the length past the contour (relative 1e-9), on any grid and wherever the contour falls."""
     L = 0.3
     slope = 0.01  # the gap rises 1 cm across the cloth
-    m, st = _cloth_over_table(resolution, lambda u, v: slope * (u - 0.37))
+    sim = cloth_over_table(resolution, lambda u, v: slope * (u - 0.37))
+    m, st = sim.model, sim.state
     u_contour = 0.37 + m.lift_gap_m / slope
     assert observables.lifted_area_m2(m, st) == pytest.approx(L * L * (1.0 - u_contour), rel=1e-9)
     assert observables.contact_area_m2(m, st) == pytest.approx(L * L * u_contour, rel=1e-9)
@@ -69,7 +59,8 @@ def test_lifted_area_of_a_cone_converges_with_the_grid():
 
     errors = []
     for n in (11, 21, 41, 81):
-        m, st = _cloth_over_table(n, cone)
+        sim = cloth_over_table(n, cone)
+        m, st = sim.model, sim.state
         exact = math.pi * (R * (1.0 - m.lift_gap_m / H)) ** 2
         errors.append(abs(observables.lifted_area_m2(m, st) / exact - 1.0))
     assert errors[-1] < 0.01

@@ -7,7 +7,7 @@ import pytest
 
 from wetcloth import observables
 
-from conftest import assert_corner_bounded, INTEGRATORS, make_sim, pocket_volume_from_mesh
+from conftest import assert_corner_bounded, cloth_over_table, INTEGRATORS, make_sim, pocket_volume_from_mesh
 
 P_O = 101325.0
 G = 9.8
@@ -117,12 +117,9 @@ def test_pressure_force_does_the_work_of_the_air(motion):
     def cone(u, v):
         return np.maximum(0.03 * (1.0 - 0.3 * np.hypot(u - 0.5, v - 0.5) / 0.1), 0.0)
 
-    sim = make_sim("one_pinch", cloth__resolution=12)
+    sim = cloth_over_table(12, cone, "one_pinch")
     m, st, air = sim.model, sim.state, sim.solver.forces.air
-    d, n = m.collider.query(st.x)
-    s = np.linspace(0.0, 1.0, 12)
-    v, u = np.meshgrid(s, s, indexing="ij")
-    x = st.x + (cone(u.ravel(), v.ravel()) - d)[:, None] * n
+    x = st.x
     d, n = m.collider.query(x)
     update_touching(st.touching, d, m.touch_gap_m, m.lift_gap_m)
     st.pocket_air_pa_m3 = st.pocket_air_pa_m3 * 0.0  # the cap lets in P_o - 5 kPa's worth
