@@ -7,7 +7,8 @@
 An isothermal ideal gas does the work (P - P_o) dV on what encloses it, so a pressure force that is
 the gradient of the gap volume does the same work over any motion of the cloth. This prints, for each
 interval, the force's work (trapezoid over every force evaluation: 1/2 (F_k + F_k+1) . (x_k+1 - x_k)),
-the sum of (P - P_o) dV over the sealed pockets, the fastest point and the kinetic energy. Where the
+the sum of (P - P_o) dV over the sealed pockets (an evaluation at which their number changes, as a
+pocket merges, splits or vents, adds none), the fastest point and the kinetic energy. Where the
 force's work exceeds the air's, the force field has a curl and feeds the cloth's motion (issue 6:
 the pressure force acts along the object's normal only; see the README's convergence section).
 
@@ -33,7 +34,7 @@ class AirWork:
         self.on = False
         self.force_j = 0.0
         self.air_j = 0.0
-        self._last = None  # (x, pressure force, V of the sealed pockets, P - P_o of the first)
+        self._last = None  # (x, pressure force, V and P - P_o of each sealed pocket)
         evaluate = self.forces.evaluate
 
         def audited(state, x, v, d, n, dt_s):
@@ -47,17 +48,18 @@ class AirWork:
         air = self.forces.air
         f_air = air.point_scale[:, None] * n
         sealed = np.asarray(state.pocket_sealed, bool)
-        volume = float(np.asarray(state.pocket_volume_m3)[sealed].sum()) if sealed.any() else 0.0
-        dp = float(np.asarray(state.pocket_pressure_pa)[sealed][0]) - air.P_o if sealed.any() else 0.0
+        volume = np.asarray(state.pocket_volume_m3, float)[sealed]
+        dp = np.asarray(state.pocket_pressure_pa, float)[sealed] - air.P_o
         if self.on and self._last is not None:
             x0, f0, v0, dp0 = self._last
             self.force_j += 0.5 * float(((f0 + f_air) * (x - x0)).sum())
-            self.air_j += 0.5 * (dp0 + dp) * (volume - v0)
+            if len(v0) == len(volume):  # the same sealed pockets: each one's (P - P_o) dV
+                self.air_j += 0.5 * float(((dp0 + dp) * (volume - v0)).sum())
         self._last = (x.copy(), f_air, volume, dp)
 
 
 def main(argv=None) -> int:
-    from wetcloth import Simulation
+    from wetcloth import Simulation, observables
     from wetcloth.scene import SceneError
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -83,7 +85,6 @@ def main(argv=None) -> int:
     audit = AirWork(sim)
     sim.advance(args.t0, record=False)
     audit.on = True
-    mass = np.asarray(sim.model.mass_kg)
     print(f"Work on the cloth, {args.scene} at {args.resolution} x {args.resolution}, {args.integrator} "
           f"(dt {sim.model.dt_s:g} s)\n")
     print("| from (s) | to (s) | pressure force's work (mJ) | air's work, sum (P - P_o) dV (mJ) | fastest point (m/s) "
@@ -95,7 +96,7 @@ def main(argv=None) -> int:
         sim.advance(b - sim.state.t_s, record=False)
         st = sim.state
         speed = float(np.sqrt((st.v ** 2).sum(axis=1)).max())
-        ke = 0.5 * float((mass * (st.v ** 2).sum(axis=1)).sum())
+        ke = observables.kinetic_energy_j(sim.model, st)
         print(f"| {a:.3f} | {b:.3f} | {1e3 * audit.force_j:+.3f} | {1e3 * audit.air_j:+.3f} | {speed:.3f} | "
               f"{1e3 * ke:.3f} | {int(np.sum(st.pocket_sealed))} |", flush=True)
     return 0
