@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from wetcloth import observables
+from wetcloth.forces import _pocket_kernels
 
 from conftest import assert_corner_bounded, cloth_over_table, INTEGRATORS, make_sim, pocket_volume_from_mesh
 
@@ -347,3 +348,39 @@ def test_rank_one_term_is_the_boyle_stiffness_of_each_pocket():
     K, V = sim.state.pocket_air_pa_m3[k], sim.state.pocket_volume_m3[k]
     # The force on the piston changes by -(K / V^2) A dV = -(K / V^2) A^2 per unit lift.
     assert out[sim.model.pinches[0].indices, 2].sum() == pytest.approx(K / V**2 * A * A, rel=1e-4)
+
+
+@pytest.mark.skipif(not _pocket_kernels.AVAILABLE, reason="numba is not installed: only the SciPy labelling exists")
+def test_compiled_pockets_are_the_scipy_pockets():
+    """The pockets' compiled path (a union-find labelling, the prism terms and the loads per point in
+    numba) gives what the SciPy / NumPy path gives: the same labels, numbered alike, on random and
+    disk-shaped lifted sets with 0, 1 and 2 seal rings; and a fast two-pinch pull in which two pockets
+    are born, merge and vent ends at the same positions to the bit, for xpbd and implicit Euler."""
+    sim = make_sim("one_pinch", cloth__resolution=20)
+    air, uv = sim.solver.forces.air, np.asarray(sim.model.uv)
+    rng = np.random.default_rng(6)
+    for trial in range(60):
+        if trial % 2:
+            lifted = rng.random(air.N) < rng.uniform(0.05, 0.9)
+        else:
+            centre, radius = rng.random(2), rng.uniform(0.05, 0.4)
+            lifted = (np.hypot(*(uv - centre).T) < radius) & (rng.random(air.N) < 0.95)
+        air.seal_rings = trial % 3
+        air.compiled = True
+        label, count = air._components(lifted)
+        air.compiled = False
+        label_ref, count_ref = air._components(lifted)
+        assert count == count_ref and np.array_equal(label, label_ref), trial
+    for integrator, seconds in (("xpbd", 0.2), ("implicit", 0.25)):
+        out = []
+        for compiled in (True, False):
+            sim = make_sim("real_two_pinch_0cm3", cloth__resolution=14, pull__speed_m_s=0.2, pull__height_m=0.12,
+                           pull__points=[[0.25, 0.5], [0.75, 0.5]], solver__integrator=integrator)
+            sim.solver.forces.air.compiled = compiled
+            counts = set()
+            while sim.state.t_s < seconds - 1e-9:
+                sim.step()
+                counts.add(int(sim.state.pocket_sealed.sum()))
+            assert counts == {0, 1, 2} and sim.state.air_vented_pa_m3 > 0.0, counts  # born, merged, vented
+            out.append(sim.state.x.copy())
+        assert np.array_equal(out[0], out[1]), integrator

@@ -50,6 +50,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from . import _pocket_kernels as kernels
+
 
 def prism_terms(x: np.ndarray, tris: np.ndarray, d: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per triangle: projected area onto the object's surface (>= 0) and prism volume (eq. 3.10)."""
@@ -81,6 +83,7 @@ class AirPockets:
         self._cached_lifted = None
         self._comp = None
         self.seal_rings = int(model.seal_rings)
+        self.compiled = kernels.AVAILABLE  # labelling, prism terms and loads in numba (False: NumPy / SciPy, the same)
         N = self.N
         self.adjacency = sp.csr_matrix((np.ones(2 * len(self.ei)), (np.concatenate([self.ei, self.ej]),
                                                                   np.concatenate([self.ej, self.ei]))), shape=(N, N))
@@ -103,8 +106,11 @@ class AirPockets:
         Regions are connected through mesh edges and through contact bands of at
         most 2 ``seal_rings`` points: the lifted set is dilated by ``seal_rings``
         rings of neighbours, and lifted points in one component of the dilated set
-        share a pocket.
+        share a pocket. Compiled (:mod:`._pocket_kernels`) where numba is installed.
         """
+        if self.compiled:
+            return kernels.pocket_labels(lifted, self.adjacency.indptr, self.adjacency.indices, self.seal_rings,
+                                         self.ei, self.ej)
         grown = lifted
         for _ in range(self.seal_rings):
             grown = grown | (self.adjacency @ grown.astype(np.float64) > 0)
@@ -122,16 +128,20 @@ class AirPockets:
         if self._cached_lifted is None or not np.array_equal(self._cached_lifted, lifted):
             self._cached_lifted = lifted.copy()
             label, M = self._components(lifted)
-            tri_label = label[self.tris].max(axis=1)  # lifted corners of a triangle share one pocket
-            inside = np.flatnonzero(tri_label >= 0)
-            self.pocket_tris = self.tris[inside]
-            self.pocket_tri_label = tri_label[inside]
-            self.pocket_tri_flat = self.pocket_tris.ravel()
             # Each pocket's volume gradient lives on (point, pocket) pairs: a rim point
             # between two pockets carries one for each. Keys sort by point.
-            keys, self.grad_pair = np.unique(self.pocket_tri_flat * M + np.repeat(self.pocket_tri_label, 3),
-                                             return_inverse=True)
-            self.grad_point, self.grad_label = np.divmod(keys, max(M, 1))
+            if self.compiled and M > 0:
+                (self.pocket_tris, self.pocket_tri_label, self.grad_pair, self.grad_point,
+                 self.grad_label) = kernels.pocket_triangles(label, self.tris, M)
+            else:
+                tri_label = label[self.tris].max(axis=1)  # lifted corners of a triangle share one pocket
+                inside = np.flatnonzero(tri_label >= 0)
+                self.pocket_tris = self.tris[inside]
+                self.pocket_tri_label = tri_label[inside]
+                keys, self.grad_pair = np.unique(self.pocket_tris.ravel() * M + np.repeat(self.pocket_tri_label, 3),
+                                                 return_inverse=True)
+                self.grad_point, self.grad_label = np.divmod(keys, max(M, 1))
+            self.pocket_tri_flat = self.pocket_tris.ravel()
             self.grad_points_unique = bool(np.all(np.diff(self.grad_point) > 0))
             self._comp = (label, M)
         return self._comp
@@ -139,7 +149,10 @@ class AirPockets:
     # -- per step -----------------------------------------------------------
     def _measure(self, x, d, n, M):
         """Volume and projected area per pocket; prism terms only over the pockets' triangles."""
-        area_t, vol_t = prism_terms(x, self.pocket_tris, np.maximum(d, 0.0), n)
+        if self.compiled:
+            area_t, vol_t = kernels.prism_terms(x, self.pocket_tris, d, n)
+        else:
+            area_t, vol_t = prism_terms(x, self.pocket_tris, np.maximum(d, 0.0), n)
         vol = np.bincount(self.pocket_tri_label, weights=vol_t, minlength=M)
         area = np.bincount(self.pocket_tri_label, weights=area_t, minlength=M)
         return vol, area, area_t
@@ -228,12 +241,19 @@ class AirPockets:
         state.point_dp_pa = dp_point
         # Force scale per point: sum over its pocket triangles of (P - P_o) A_T / 3, A_T the loaded area.
         tri_label, flat = self.pocket_tri_label, self.pocket_tri_flat
-        dp_t = P[tri_label] - self.P_o
-        load_t = self._rim_load(d, n, dp_t, area_t)
-        self.point_scale = np.bincount(flat, weights=np.repeat(dp_t * load_t / 3.0, 3), minlength=self.N)
         # Volume gradient dV_k/dx_i of each (point, pocket) pair, along the object's normal, over the
         # loaded areas: for the implicit solver's rank-one terms and the explicit step's stiffness bound.
-        share = np.bincount(self.grad_pair, weights=np.repeat(load_t / 3.0, 3), minlength=len(self.grad_point))
+        if self.compiled:
+            self.point_scale, share, k = kernels.loads(self.pocket_tris, tri_label, self.grad_pair,
+                                                       len(self.grad_point), d, P - self.P_o, area_t, m.lift_gap_m,
+                                                       m.rim_opening_m, self.N)
+            self.rim_points = np.flatnonzero(k > 0.0)
+            self.rim_k, self.rim_n = k[self.rim_points], n[self.rim_points]
+        else:
+            dp_t = P[tri_label] - self.P_o
+            load_t = self._rim_load(d, n, dp_t, area_t)
+            self.point_scale = np.bincount(flat, weights=np.repeat(dp_t * load_t / 3.0, 3), minlength=self.N)
+            share = np.bincount(self.grad_pair, weights=np.repeat(load_t / 3.0, 3), minlength=len(self.grad_point))
         self.grad = share[:, None] * n[self.grad_point]
         # dP/dV = -K / V^2 while the volume is above its floor; zero on the floor. Kept while
         # the entry pressure holds P: the valve lets air through one way only, so a capped

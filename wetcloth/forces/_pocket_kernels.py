@@ -1,0 +1,170 @@
+"""The air pockets' per-update work as numba kernels (see pressure.AirPockets).
+
+The profile of xpbd's default scene at 30 x 30 spent over half of the step in
+the pockets' update: the compiled substep loop hands back to Python each time a
+point touches down or lifts (four to nine times a step), and each time SciPy
+built and validated a sparse graph of the grown lifted set to find its
+connected components (0.7 to 1 ms for 900 points). The same labelling as one
+union-find over the mesh edges takes 14 us. The triangles over the pockets with
+their (point, pocket) pairs, the prism terms and the loads per point are one
+loop each. Without numba the NumPy/SciPy path runs; both give the same labels,
+numbered alike, and the same runs to the bit (tested).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - the SciPy path is used
+    numba = None
+
+AVAILABLE = numba is not None
+
+if AVAILABLE:
+    _jit = numba.njit(cache=True, nogil=True)
+
+    @_jit
+    def _root(parent, i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]  # path halving
+            i = parent[i]
+        return i
+
+    @_jit
+    def pocket_labels(lifted, indptr, indices, rings, ei, ej):
+        """Label lifted points by pocket (-1 for the others) and count the pockets.
+
+        The lifted set grown by ``rings`` rings of mesh neighbours, its components over the
+        mesh edges whose ends are both grown, and each lifted point labelled by its component.
+        Components are numbered in the order of their lowest point, as SciPy's
+        ``connected_components`` numbers them (every grown component holds a lifted point).
+        """
+        N = lifted.shape[0]
+        grown = lifted.copy()
+        for _ in range(rings):
+            nxt = grown.copy()
+            for i in range(N):
+                if grown[i]:
+                    for p in range(indptr[i], indptr[i + 1]):
+                        nxt[indices[p]] = True
+            grown = nxt
+        parent = np.arange(N)
+        for e in range(ei.shape[0]):
+            a = ei[e]
+            b = ej[e]
+            if grown[a] and grown[b]:
+                ra = _root(parent, a)
+                rb = _root(parent, b)
+                if ra != rb:
+                    if ra < rb:
+                        parent[rb] = ra
+                    else:
+                        parent[ra] = rb
+        rank = np.full(N, -1, np.int64)
+        label = np.full(N, -1, np.int64)
+        M = 0
+        for i in range(N):
+            if grown[i]:
+                r = _root(parent, i)
+                if rank[r] < 0:
+                    rank[r] = M
+                    M += 1
+                if lifted[i]:
+                    label[i] = rank[r]
+        return label, M
+
+    @_jit
+    def prism_terms(x, tris, d, n):
+        """Per triangle: projected area onto the object's surface (>= 0) and prism volume, as
+        :func:`pressure.prism_terms` computes them in NumPy (the same operations, per triangle)."""
+        T = tris.shape[0]
+        area = np.empty(T)
+        vol = np.empty(T)
+        for t in range(T):
+            a = tris[t, 0]
+            b = tris[t, 1]
+            c = tris[t, 2]
+            u0 = x[b, 0] - x[a, 0]
+            u1 = x[b, 1] - x[a, 1]
+            u2 = x[b, 2] - x[a, 2]
+            w0 = x[c, 0] - x[a, 0]
+            w1 = x[c, 1] - x[a, 1]
+            w2 = x[c, 2] - x[a, 2]
+            n0 = n[a, 0] + n[b, 0] + n[c, 0]
+            n1 = n[a, 1] + n[b, 1] + n[c, 1]
+            n2 = n[a, 2] + n[b, 2] + n[c, 2]
+            norm = max(np.sqrt(n0 * n0 + n1 * n1 + n2 * n2), 1e-15)
+            proj = 0.5 * ((u1 * w2 - u2 * w1) * (n0 / norm) + (u2 * w0 - u0 * w2) * (n1 / norm)
+                          + (u0 * w1 - u1 * w0) * (n2 / norm))
+            area[t] = max(proj, 0.0)
+            vol[t] = area[t] * ((max(d[a], 0.0) + max(d[b], 0.0) + max(d[c], 0.0)) / 3.0)
+        return area, vol
+
+    @_jit
+    def loads(tris, tri_label, grad_pair, n_pairs, d, dp, area_t, lift_gap_m, opening_m, N):
+        """The pressure force's scale per point, the volume gradient's share per (point, pocket)
+        pair and the rim's normal stiffness per point, as :meth:`pressure.AirPockets._finish` and
+        :meth:`~pressure.AirPockets._rim_load` compute them in NumPy (the same sums in the same order)."""
+        T = tris.shape[0]
+        point_scale = np.zeros(N)
+        share = np.zeros(n_pairs)
+        rim_k = np.zeros(N)
+        for t in range(T):
+            dp_t = dp[tri_label[t]]
+            load = area_t[t]
+            if opening_m > 0.0 and dp_t < 0.0:
+                top = 0
+                for c in range(1, 3):
+                    if d[tris[t, c]] > d[tris[t, top]]:
+                        top = c
+                rise = (d[tris[t, top]] - lift_gap_m) / opening_m
+                if rise > 0.0 and rise < 1.0:
+                    rim_k[tris[t, top]] += -dp_t * area_t[t] / (3.0 * opening_m)
+                load = area_t[t] * min(max(rise, 0.0), 1.0)
+            for c in range(3):
+                point_scale[tris[t, c]] += dp_t * load / 3.0
+                share[grad_pair[3 * t + c]] += load / 3.0
+        return point_scale, share, rim_k
+
+    @_jit
+    def pocket_triangles(label, tris, M):
+        """The triangles over pockets (those with a labelled corner, labelled by their highest
+        corner's pocket) and the (point, pocket) pairs of their corners, sorted by point then
+        pocket, with each corner's pair: what :meth:`pressure.AirPockets._labels` gets from
+        ``np.unique(point * M + pocket, return_inverse=True)``."""
+        T = tris.shape[0]
+        tri_label = np.empty(T, np.int64)
+        count = 0
+        for t in range(T):
+            lab = max(label[tris[t, 0]], max(label[tris[t, 1]], label[tris[t, 2]]))
+            tri_label[t] = lab
+            if lab >= 0:
+                count += 1
+        pocket_tris = np.empty((count, 3), np.int64)
+        pocket_label = np.empty(count, np.int64)
+        keys = np.empty(3 * count, np.int64)
+        i = 0
+        for t in range(T):
+            if tri_label[t] >= 0:
+                for c in range(3):
+                    pocket_tris[i, c] = tris[t, c]
+                    keys[3 * i + c] = tris[t, c] * M + tri_label[t]
+                pocket_label[i] = tri_label[t]
+                i += 1
+        order = np.argsort(keys, kind="mergesort")
+        pair = np.empty(3 * count, np.int64)
+        unique = 0
+        for r in range(order.shape[0]):
+            if r > 0 and keys[order[r]] != keys[order[r - 1]]:
+                unique += 1
+            pair[order[r]] = unique
+        n_pairs = unique + 1 if order.shape[0] > 0 else 0
+        point = np.empty(n_pairs, np.int64)
+        pocket = np.empty(n_pairs, np.int64)
+        for r in range(order.shape[0]):
+            key = keys[order[r]]
+            point[pair[order[r]]] = key // M
+            pocket[pair[order[r]]] = key % M
+        return pocket_tris, pocket_label, pair, point, pocket
