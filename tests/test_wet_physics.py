@@ -352,8 +352,9 @@ def test_rank_one_term_is_the_boyle_stiffness_of_each_pocket():
 
 @pytest.mark.skipif(not _pocket_kernels.AVAILABLE, reason="numba is not installed: only the SciPy labelling exists")
 def test_compiled_pockets_are_the_scipy_pockets():
-    """The pockets' compiled path (a union-find labelling, the prism terms and the loads per point in
-    numba) gives what the SciPy / NumPy path gives: the same labels, numbered alike, on random and
+    """The pockets' compiled path (numba: a union-find labelling, the pockets' triangles, prism terms,
+    the air carried over, leak and entry, and the loads per point) gives what the SciPy / NumPy path
+    gives: the same labels, numbered alike, on random and
     disk-shaped lifted sets with 0, 1 and 2 seal rings; and a fast two-pinch pull in which two pockets
     are born, merge and vent ends at the same positions to the bit, for xpbd and implicit Euler."""
     sim = make_sim("one_pinch", cloth__resolution=20)

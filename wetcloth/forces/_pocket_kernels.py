@@ -105,8 +105,8 @@ if AVAILABLE:
     @_jit
     def loads(tris, tri_label, grad_pair, n_pairs, d, dp, area_t, lift_gap_m, opening_m, N):
         """The pressure force's scale per point, the volume gradient's share per (point, pocket)
-        pair and the rim's normal stiffness per point, as :meth:`pressure.AirPockets._finish` and
-        :meth:`~pressure.AirPockets._rim_load` compute them in NumPy (the same sums in the same order)."""
+        pair and the rim's normal stiffness per point, as :meth:`pressure.AirPockets._loads`
+        computes them in NumPy (the same sums in the same order)."""
         T = tris.shape[0]
         point_scale = np.zeros(N)
         share = np.zeros(n_pairs)
@@ -133,7 +133,7 @@ if AVAILABLE:
         """The triangles over pockets (those with a labelled corner, labelled by their highest
         corner's pocket) and the (point, pocket) pairs of their corners, sorted by point then
         pocket, with each corner's pair: what :meth:`pressure.AirPockets._labels` gets from
-        ``np.unique(point * M + pocket, return_inverse=True)``."""
+        ``np.unique(point * M + pocket, return_inverse=True)``; and whether no point has two pairs."""
         T = tris.shape[0]
         tri_label = np.empty(T, np.int64)
         count = 0
@@ -167,4 +167,101 @@ if AVAILABLE:
             key = keys[order[r]]
             point[pair[order[r]]] = key // M
             pocket[pair[order[r]]] = key % M
-        return pocket_tris, pocket_label, pair, point, pocket
+        unique_points = True
+        for r in range(1, n_pairs):
+            if point[r] == point[r - 1]:
+                unique_points = False
+        return pocket_tris, pocket_label, pair, point, pocket, unique_points
+
+    @_jit
+    def keep_closing(lifted, old_label, old_K, old_sealed):
+        """The lifted set of :meth:`pressure.AirPockets._lifted`: plus the points of each sealed
+        pocket that holds air but none of whose points is lifted any more."""
+        alive = np.zeros(old_K.shape[0], np.bool_)
+        for i in range(lifted.shape[0]):
+            if old_label[i] >= 0 and lifted[i]:
+                alive[old_label[i]] = True
+        out = lifted.copy()
+        for i in range(lifted.shape[0]):
+            o = old_label[i]
+            if o >= 0 and old_sealed[o] and old_K[o] > 0.0 and not alive[o]:
+                out[i] = True
+        return out
+
+    @_jit
+    def carry(old_label, label, M, old_K, old_sealed, vol):
+        """The air each new pocket inherits from old sealed and from old open pockets, as
+        :meth:`pressure.AirPockets.update` shares it (an old pocket's air in proportion to the
+        new parts' volumes, equal parts if all are flat; the same sums in the same order)."""
+        count = 0
+        for i in range(label.shape[0]):
+            if old_label[i] >= 0 and label[i] >= 0:
+                count += 1
+        keys = np.empty(count, np.int64)
+        count = 0
+        for i in range(label.shape[0]):
+            if old_label[i] >= 0 and label[i] >= 0:
+                keys[count] = old_label[i] * M + label[i]
+                count += 1
+        pairs = np.unique(keys)
+        Mo = old_K.shape[0]
+        share_den = np.zeros(Mo)
+        cnt = np.zeros(Mo, np.int64)
+        for r in range(pairs.shape[0]):
+            o = pairs[r] // M
+            share_den[o] += vol[pairs[r] % M]
+            cnt[o] += 1
+        K_sealed = np.zeros(M)
+        K_open = np.zeros(M)
+        for r in range(pairs.shape[0]):
+            o = pairs[r] // M
+            w = pairs[r] % M
+            frac = vol[w] / share_den[o] if share_den[o] > 0 else 1.0 / cnt[o]
+            if old_sealed[o]:
+                K_sealed[w] += old_K[o] * frac
+            else:
+                K_open[w] += old_K[o] * frac
+        return K_sealed, K_open
+
+    @_jit
+    def settle(label, boundary, vol, area, K_sealed, K_open, dt_s, floor_film_m, leak_m3_s_pa, entry_pa, P_o):
+        """Open or sealed, leak and entry, pressures and stiffness per pocket, and the pressure
+        difference per point, as :meth:`pressure.AirPockets._finish` computes them. Returns those
+        and the air trapped, vented and entered (the ledger's increments)."""
+        M = vol.shape[0]
+        N = label.shape[0]
+        sealed = np.ones(M, np.bool_)
+        for i in range(N):
+            if boundary[i] and label[i] >= 0:
+                sealed[label[i]] = False
+        K = np.empty(M)
+        P = np.empty(M)
+        stiffness = np.zeros(M)
+        trapped = 0.0
+        vented = 0.0
+        entered = 0.0
+        g = dt_s * P_o * leak_m3_s_pa
+        for a in range(M):
+            v_eff = max(max(vol[a], floor_film_m * area[a]), 1e-18)
+            if sealed[a]:
+                trapped += K_open[a]
+                k = K_sealed[a] + K_open[a]
+                carried = k
+                if dt_s > 0 and leak_m3_s_pa > 0:
+                    k = (k + g * P_o) / (1.0 + g / v_eff)
+                if np.isfinite(entry_pa):
+                    k = min(max(k, max((P_o - entry_pa) * v_eff, 0.0)), (P_o + entry_pa) * v_eff)
+                entered += k - carried
+                K[a] = k
+                P[a] = k / v_eff
+                if vol[a] > floor_film_m * area[a]:
+                    stiffness[a] = k / v_eff**2
+            else:
+                vented += K_sealed[a]
+                K[a] = P_o * vol[a]
+                P[a] = P_o
+        dp_point = np.zeros(N)
+        for i in range(N):
+            if label[i] >= 0:
+                dp_point[i] = P[label[i]] - P_o
+        return sealed, K, P, stiffness, dp_point, trapped, vented, entered

@@ -39,7 +39,7 @@ Each step:
    i, with S_i the point's share (a third) of its pocket triangles' loaded
    areas. Not along the cloth's own normal, which turns with a fold and drives
    it further. Under suction a rim triangle's load grows with its gap
-   (:meth:`AirPockets._rim_load`, ``air.rim_opening_m``): the wet rim's water
+   (:meth:`AirPockets._loads`, ``air.rim_opening_m``): the wet rim's water
    fills the thinnest gaps, and a load that switched on with a corner's
    touching flag made the rim chatter between touching and lifted.
 """
@@ -95,7 +95,7 @@ class AirPockets:
         self.grad_points_unique = True
         self.grad_pair = np.zeros(0, np.int64)  # (3 T_pocket,) pair of each pocket-triangle corner
         self.stiffness = np.zeros(0)  # (M,) K / V^2 (>= 0), the rank-one stiffness of each sealed pocket
-        self.rim_points = np.zeros(0, np.int64)  # points whose own rise opens a rim triangle (_rim_load)
+        self.rim_points = np.zeros(0, np.int64)  # points whose own rise opens a rim triangle (_loads)
         self.rim_k = np.zeros(0)  # their normal stiffness (N/m)
         self.rim_n = np.zeros((0, 3))  # the object's normal there
 
@@ -131,8 +131,8 @@ class AirPockets:
             # Each pocket's volume gradient lives on (point, pocket) pairs: a rim point
             # between two pockets carries one for each. Keys sort by point.
             if self.compiled and M > 0:
-                (self.pocket_tris, self.pocket_tri_label, self.grad_pair, self.grad_point,
-                 self.grad_label) = kernels.pocket_triangles(label, self.tris, M)
+                (self.pocket_tris, self.pocket_tri_label, self.grad_pair, self.grad_point, self.grad_label,
+                 self.grad_points_unique) = kernels.pocket_triangles(label, self.tris, M)
             else:
                 tri_label = label[self.tris].max(axis=1)  # lifted corners of a triangle share one pocket
                 inside = np.flatnonzero(tri_label >= 0)
@@ -141,8 +141,7 @@ class AirPockets:
                 keys, self.grad_pair = np.unique(self.pocket_tris.ravel() * M + np.repeat(self.pocket_tri_label, 3),
                                                  return_inverse=True)
                 self.grad_point, self.grad_label = np.divmod(keys, max(M, 1))
-            self.pocket_tri_flat = self.pocket_tris.ravel()
-            self.grad_points_unique = bool(np.all(np.diff(self.grad_point) > 0))
+                self.grad_points_unique = bool(np.all(np.diff(self.grad_point) > 0))
             self._comp = (label, M)
         return self._comp
 
@@ -171,6 +170,8 @@ class AirPockets:
         lifted = ~state.touching
         old_label, old_K, old_sealed = state.pocket_label, state.pocket_air_pa_m3, state.pocket_sealed
         if len(old_K) and len(old_label) == self.N:
+            if self.compiled:
+                return kernels.keep_closing(lifted, old_label, old_K, old_sealed)
             holds = old_sealed & (old_K > 0)
             if holds.any():
                 had = old_label >= 0
@@ -186,6 +187,10 @@ class AirPockets:
         vol, area, area_t = self._measure(x, d, n, M)
         old_label, old_K = state.pocket_label, state.pocket_air_pa_m3
         K_sealed, K_open = np.zeros(M), np.zeros(M)  # air carried from old sealed / old open pockets
+        if self.compiled and len(old_K) and len(old_label) == self.N:
+            K_sealed, K_open = kernels.carry(old_label, label, M, old_K, state.pocket_sealed, vol)
+            self._finish(state, n, d, label, vol, area, K_sealed, K_open, dt_s, area_t)
+            return
         both = (old_label >= 0) & (label >= 0)
         if both.any() and len(old_K):
             pairs = np.unique(old_label[both] * M + label[both])
@@ -208,61 +213,63 @@ class AirPockets:
         ends up open vented.
         """
         m = self.m
+        settle = kernels.settle if self.compiled else self._settle
+        sealed, K, P, self.stiffness, state.point_dp_pa, trapped, vented, entered = settle(
+            label, self.boundary, vol, area, K_sealed, K_open, float(dt_s), m.floor_film_m,
+            m.leak_conductance_m3_s_pa, m.entry_pressure_pa, self.P_o)
+        state.air_trapped_pa_m3 += trapped
+        state.air_vented_pa_m3 += vented
+        state.air_entered_pa_m3 += entered
+        state.pocket_label, state.pocket_air_pa_m3, state.pocket_sealed = label, K, sealed
+        state.pocket_volume_m3, state.pocket_pressure_pa = vol, P
+        # Force scale per point: sum over its pocket triangles of (P - P_o) A_T / 3, A_T the loaded
+        # area; the volume gradient dV_k/dx_i of each (point, pocket) pair, along the object's normal,
+        # over the loaded areas (for the implicit solver's rank-one terms and the explicit step's
+        # stiffness bound); the rim's normal stiffness per point (_loads).
+        loads = kernels.loads if self.compiled else self._loads
+        self.point_scale, share, k = loads(self.pocket_tris, self.pocket_tri_label, self.grad_pair,
+                                           len(self.grad_point), d, P - self.P_o, area_t, m.lift_gap_m,
+                                           m.rim_opening_m, self.N)
+        self.rim_points = np.flatnonzero(k > 0.0)
+        self.rim_k, self.rim_n = k[self.rim_points], n[self.rim_points]
+        self.grad = share[:, None] * n[self.grad_point]
+
+    @staticmethod
+    def _settle(label, boundary, vol, area, K_sealed, K_open, dt_s, floor_film_m, leak_m3_s_pa, entry_pa, P_o):
+        """Per pocket: sealed, its air K, pressure and Boyle stiffness; per point its pressure
+        difference; and the ledger's increments (air trapped, vented, entered)."""
         open_ = np.zeros(len(vol), bool)
-        edge_lifted = self.boundary & (label >= 0)
-        open_[label[edge_lifted]] = True
+        open_[label[boundary & (label >= 0)]] = True
         sealed = ~open_
-        v_eff = np.maximum(vol, m.floor_film_m * area)
-        v_eff = np.maximum(v_eff, 1e-18)
-        state.air_trapped_pa_m3 += float(K_open[sealed].sum())
-        state.air_vented_pa_m3 += float(K_sealed[open_].sum())
-        K = np.where(sealed, K_sealed + K_open, self.P_o * vol)
+        v_eff = np.maximum(np.maximum(vol, floor_film_m * area), 1e-18)
+        trapped, vented = float(K_open[sealed].sum()), float(K_sealed[open_].sum())
+        K = np.where(sealed, K_sealed + K_open, P_o * vol)
         K_carried = K
-        if dt_s > 0 and m.leak_conductance_m3_s_pa > 0:
+        if dt_s > 0 and leak_m3_s_pa > 0:
             # dK/dt = P_o C (P_o - K / V), taken implicitly: unconditionally stable and monotone.
-            g = dt_s * self.P_o * m.leak_conductance_m3_s_pa
-            K = np.where(sealed, (K + g * self.P_o) / (1.0 + g / v_eff), K)
-        if np.isfinite(m.entry_pressure_pa):
+            g = dt_s * P_o * leak_m3_s_pa
+            K = np.where(sealed, (K + g * P_o) / (1.0 + g / v_eff), K)
+        if np.isfinite(entry_pa):
             # Past the capillary entry pressure air breaks in until P_o - P = p_entry, and
             # is pushed out past the same meniscus when P - P_o exceeds it.
-            K_in = (self.P_o - m.entry_pressure_pa) * v_eff
-            K_out = (self.P_o + m.entry_pressure_pa) * v_eff
-            K = np.where(sealed, np.clip(K, np.maximum(K_in, 0.0), K_out), K)
-        state.air_entered_pa_m3 += float((K - K_carried)[sealed].sum())
-        P = np.where(sealed, K / v_eff, self.P_o)
-        state.pocket_label = label
-        state.pocket_air_pa_m3 = K
-        state.pocket_sealed = sealed
-        state.pocket_volume_m3 = vol
-        state.pocket_pressure_pa = P
-        dp_point = np.zeros(self.N)
+            K = np.where(sealed, np.clip(K, np.maximum((P_o - entry_pa) * v_eff, 0.0), (P_o + entry_pa) * v_eff), K)
+        entered = float((K - K_carried)[sealed].sum())
+        P = np.where(sealed, K / v_eff, P_o)
+        dp_point = np.zeros(len(label))
         has = label >= 0
-        dp_point[has] = P[label[has]] - self.P_o
-        state.point_dp_pa = dp_point
-        # Force scale per point: sum over its pocket triangles of (P - P_o) A_T / 3, A_T the loaded area.
-        tri_label, flat = self.pocket_tri_label, self.pocket_tri_flat
-        # Volume gradient dV_k/dx_i of each (point, pocket) pair, along the object's normal, over the
-        # loaded areas: for the implicit solver's rank-one terms and the explicit step's stiffness bound.
-        if self.compiled:
-            self.point_scale, share, k = kernels.loads(self.pocket_tris, tri_label, self.grad_pair,
-                                                       len(self.grad_point), d, P - self.P_o, area_t, m.lift_gap_m,
-                                                       m.rim_opening_m, self.N)
-            self.rim_points = np.flatnonzero(k > 0.0)
-            self.rim_k, self.rim_n = k[self.rim_points], n[self.rim_points]
-        else:
-            dp_t = P[tri_label] - self.P_o
-            load_t = self._rim_load(d, n, dp_t, area_t)
-            self.point_scale = np.bincount(flat, weights=np.repeat(dp_t * load_t / 3.0, 3), minlength=self.N)
-            share = np.bincount(self.grad_pair, weights=np.repeat(load_t / 3.0, 3), minlength=len(self.grad_point))
-        self.grad = share[:, None] * n[self.grad_point]
+        dp_point[has] = P[label[has]] - P_o
         # dP/dV = -K / V^2 while the volume is above its floor; zero on the floor. Kept while
         # the entry pressure holds P: the valve lets air through one way only, so a capped
         # pocket is as stiff as a sealed one against the other way (without it, a light
         # cloth over a capped pocket is thrown from one cap to the other step by step).
-        self.stiffness = np.where(sealed & (vol > m.floor_film_m * area), K / v_eff**2, 0.0)
+        stiffness = np.where(sealed & (vol > floor_film_m * area), K / v_eff**2, 0.0)
+        return sealed, K, P, stiffness, dp_point, trapped, vented, entered
 
-    def _rim_load(self, d: np.ndarray, n: np.ndarray, dp_t: np.ndarray, area_t: np.ndarray) -> np.ndarray:
-        """The area of each pocket triangle that the pocket's air loads, and the rim's stiffness.
+    @staticmethod
+    def _loads(tris, tri_label, grad_pair, n_pairs, d, dp, area_t, lift_gap_m, opening_m, N):
+        """The area of each pocket triangle that the pocket's air loads, and the rim's stiffness:
+        returns the force scale per point, the gradient's share per (point, pocket) pair and the
+        rim's normal stiffness per point.
 
         Under suction a triangle is loaded in proportion as its highest corner rises
         from ``contact.lift_gap_m`` to ``lift_gap_m + air.rim_opening_m``: where the gap
@@ -273,32 +280,30 @@ class AirPockets:
         flag (the switch made the rim chatter between touching and lifted). A pocket
         above the atmosphere loads its whole triangles: its air pushes the rim open.
 
-        Sets ``rim_points``, ``rim_k`` and ``rim_n``: the highest corner of a triangle
-        on the ramp feels its own pull grow as it rises, a normal stiffness
-        -dp A_T / (3 opening) that the implicit solver takes implicitly (the other
-        corners' share of that derivative stays explicit; they are the lower ones, as a
-        rule held by contact).
+        The highest corner of a triangle on the ramp feels its own pull grow as it rises,
+        a normal stiffness -dp A_T / (3 opening) that the implicit solver takes implicitly
+        (the other corners' share of that derivative stays explicit; they are the lower
+        ones, as a rule held by contact).
         """
-        m = self.m
-        opening = m.rim_opening_m
-        self.rim_points, self.rim_k, self.rim_n = np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3))
-        if opening <= 0 or not len(area_t):
-            return area_t
-        gaps = d[self.pocket_tris]
-        top = gaps.argmax(axis=1)
-        rise = (gaps[np.arange(len(top)), top] - m.lift_gap_m) / opening
-        suction = dp_t < 0.0
-        ramp = suction & (rise > 0.0) & (rise < 1.0)
-        if ramp.any():
-            k = np.bincount(self.pocket_tris[ramp, top[ramp]], weights=-dp_t[ramp] * area_t[ramp] / (3.0 * opening),
-                            minlength=self.N)
-            self.rim_points = np.flatnonzero(k > 0.0)
-            self.rim_k = k[self.rim_points]
-            self.rim_n = n[self.rim_points]
-        return area_t * np.where(suction, np.clip(rise, 0.0, 1.0), 1.0)
+        dp_t = dp[tri_label]
+        load_t = area_t
+        k = np.zeros(N)
+        if opening_m > 0 and len(area_t):
+            gaps = d[tris]
+            top = gaps.argmax(axis=1)
+            rise = (gaps[np.arange(len(top)), top] - lift_gap_m) / opening_m
+            suction = dp_t < 0.0
+            ramp = suction & (rise > 0.0) & (rise < 1.0)
+            if ramp.any():
+                k = np.bincount(tris[ramp, top[ramp]], weights=-dp_t[ramp] * area_t[ramp] / (3.0 * opening_m),
+                                minlength=N)
+            load_t = area_t * np.where(suction, np.clip(rise, 0.0, 1.0), 1.0)
+        point_scale = np.bincount(tris.ravel(), weights=np.repeat(dp_t * load_t / 3.0, 3), minlength=N)
+        share = np.bincount(grad_pair, weights=np.repeat(load_t / 3.0, 3), minlength=n_pairs)
+        return point_scale, share, k
 
     def rim_blocks(self) -> tuple[np.ndarray, np.ndarray]:
-        """The rim's stiffness as 3 x 3 blocks k_i n_i n_i^T on the diagonal (:meth:`_rim_load`):
+        """The rim's stiffness as 3 x 3 blocks k_i n_i n_i^T on the diagonal (:meth:`_loads`):
         the points and (R, 3, 3) blocks, for the implicit solver's matrix."""
         return self.rim_points, self.rim_k[:, None, None] * self.rim_n[:, :, None] * self.rim_n[:, None, :]
 
