@@ -37,16 +37,18 @@ def add_record_button(app, gui) -> dict:
             status.content = message
 
     def work(sim, seconds: float, out: Path) -> None:
+        message = "Recording failed"
         try:
             path = record_simulation(sim, seconds, out, progress=report)
-            status.content = f"Recorded {seconds:g} s into `{path}`"
+            message = f"Recorded {seconds:g} s into `{path}`"
         except Exception as e:  # noqa: BLE001 -- a failed recording is reported, the app goes on
-            status.content = f"Recording failed: {e}"
+            message = f"Recording failed: {e}"
         finally:
             bar.visible = False
             button.disabled = False
             with lock:
                 state["busy"] = False
+            status.content = message  # last: whoever reads it finds the button ready again
 
     @button.on_click
     def _(event) -> None:
