@@ -66,7 +66,7 @@ def _corner_sag(resolution: int) -> float:
     sim = make_sim(None, object__kind="none", pull__points=[[0.0, 1.0], [1.0, 1.0]], pull__height_m=0.0,
                    cloth__resolution=resolution, cloth__air_drag_kg_m2_s=3.0, cloth__damping_s=1e-3,
                    solver__integrator="implicit", solver__dt_s=0.004)
-    sim.advance(3.0, record=False)
+    sim.advance(2.0, record=False)  # settled: kinetic energy about 2e-7 J at 2 s, 4e-9 J at 3 s (20 x 20)
     assert sim.summary()["kinetic_energy_j"] < 1e-6, "the hanging cloth has not settled"
     return -float(observables.heights_m(sim.model, sim.state).min())
 
