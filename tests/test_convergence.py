@@ -279,6 +279,11 @@ _NOT_YET = {
                   "(fastest point 1.24 m/s on average over the hold, implicit 0.001 m/s) and the ringing ratchets "
                   "air in at the cap; the pressure force, along the normal only, does work the air does not "
                   "(test_wet_physics.py::test_pressure_force_does_the_work_of_the_air[in_plane])",
+    "projective": "issue 6, open: projective dynamics (10 substeps of one local/global pass) vents the default "
+                  "scene at resolution 12 at every step, where implicit Euler keeps one sealed pocket: lifted areas "
+                  "of 637.5 / 654.9 / 771.9 cm2 and pulls of 0.73 / 0.54 / 0.55 N at 1.5 s for 1/60, 1/120 and "
+                  "1/240 s (21% apart); its one isotropic matrix drags the sealed rim off the table at these "
+                  "passes (README, integrators: why XPBD won)",
     "xpbd": "issue 6 and 7, open: xpbd converges at first order with a large constant on the default scene "
             "(lifted area 282.9 / 238.9 / 203.6 cm2, pull 8.89 / 20.90 / 29.76 N at 1/60, 1/120, 1/240 s with 20 "
             "substeps; implicit 156.9 cm2, 54.9 N): one Gauss-Seidel pass a substep cannot hold the suction "
@@ -291,7 +296,7 @@ def _integrator_params(names):
             for i in names]
 
 
-@pytest.mark.parametrize("integrator", _integrator_params([i for i in INTEGRATORS if i != "symplectic"]))
+@pytest.mark.parametrize("integrator", _integrator_params([i for i in INTEGRATORS if i != "symplectic"] + ["projective"]))
 def test_default_scene_converges_with_the_step_quick(integrator):
     """Step convergence (quick, resolution 12): see :func:`_check_step_convergence`. The integrators
     that do not converge yet are strict expected failures, with their numbers. Symplectic Euler's
