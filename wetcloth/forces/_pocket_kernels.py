@@ -144,33 +144,59 @@ if AVAILABLE:
                 count += 1
         pocket_tris = np.empty((count, 3), np.int64)
         pocket_label = np.empty(count, np.int64)
-        keys = np.empty(3 * count, np.int64)
         i = 0
         for t in range(T):
             if tri_label[t] >= 0:
                 for c in range(3):
                     pocket_tris[i, c] = tris[t, c]
-                    keys[3 * i + c] = tris[t, c] * M + tri_label[t]
                 pocket_label[i] = tri_label[t]
                 i += 1
-        order = np.argsort(keys, kind="mergesort")
-        pair = np.empty(3 * count, np.int64)
-        unique = 0
-        for r in range(order.shape[0]):
-            if r > 0 and keys[order[r]] != keys[order[r - 1]]:
-                unique += 1
-            pair[order[r]] = unique
-        n_pairs = unique + 1 if order.shape[0] > 0 else 0
+        # The pairs sorted by point then pocket, without a general sort (numba compiles np.argsort
+        # and np.unique slowly): each point's pockets, usually one, in a short sorted list.
+        N = label.shape[0]
+        start = np.zeros(N + 1, np.int64)  # at most one slot per (corner, point) occurrence
+        for i in range(count):
+            for c in range(3):
+                start[pocket_tris[i, c] + 1] += 1
+        for p in range(N):
+            start[p + 1] += start[p]
+        held = np.zeros(N, np.int64)  # distinct pockets of each point so far
+        slots = np.empty(3 * count, np.int64)
+        for i in range(count):
+            for c in range(3):
+                p = pocket_tris[i, c]
+                lab = pocket_label[i]
+                k = 0
+                while k < held[p] and slots[start[p] + k] != lab:
+                    k += 1
+                if k == held[p]:  # new: insert keeping the point's list sorted
+                    k = held[p]
+                    while k > 0 and slots[start[p] + k - 1] > lab:
+                        slots[start[p] + k] = slots[start[p] + k - 1]
+                        k -= 1
+                    slots[start[p] + k] = lab
+                    held[p] += 1
+        first = np.zeros(N + 1, np.int64)  # pair index of each point's first pocket
+        for p in range(N):
+            first[p + 1] = first[p] + held[p]
+        n_pairs = first[N]
         point = np.empty(n_pairs, np.int64)
         pocket = np.empty(n_pairs, np.int64)
-        for r in range(order.shape[0]):
-            key = keys[order[r]]
-            point[pair[order[r]]] = key // M
-            pocket[pair[order[r]]] = key % M
         unique_points = True
-        for r in range(1, n_pairs):
-            if point[r] == point[r - 1]:
+        for p in range(N):
+            if held[p] > 1:
                 unique_points = False
+            for k in range(held[p]):
+                point[first[p] + k] = p
+                pocket[first[p] + k] = slots[start[p] + k]
+        pair = np.empty(3 * count, np.int64)
+        for i in range(count):
+            for c in range(3):
+                p = pocket_tris[i, c]
+                k = 0
+                while slots[start[p] + k] != pocket_label[i]:
+                    k += 1
+                pair[3 * i + c] = first[p] + k
         return pocket_tris, pocket_label, pair, point, pocket, unique_points
 
     @_jit
@@ -193,34 +219,45 @@ if AVAILABLE:
         """The air each new pocket inherits from old sealed and from old open pockets, as
         :meth:`pressure.AirPockets.update` shares it (an old pocket's air in proportion to the
         new parts' volumes, equal parts if all are flat; the same sums in the same order)."""
-        count = 0
-        for i in range(label.shape[0]):
-            if old_label[i] >= 0 and label[i] >= 0:
-                count += 1
-        keys = np.empty(count, np.int64)
-        count = 0
-        for i in range(label.shape[0]):
-            if old_label[i] >= 0 and label[i] >= 0:
-                keys[count] = old_label[i] * M + label[i]
-                count += 1
-        pairs = np.unique(keys)
+        # The (old, new) pairs sorted by old then new pocket, without a general sort: each old
+        # pocket's new pockets, usually one, in a short sorted list.
         Mo = old_K.shape[0]
+        N = label.shape[0]
+        start = np.zeros(Mo + 1, np.int64)
+        for i in range(N):
+            if old_label[i] >= 0 and label[i] >= 0:
+                start[old_label[i] + 1] += 1
+        for o in range(Mo):
+            start[o + 1] += start[o]
+        held = np.zeros(Mo, np.int64)
+        slots = np.empty(max(start[Mo], 1), np.int64)
+        for i in range(N):
+            o = old_label[i]
+            w = label[i]
+            if o >= 0 and w >= 0:
+                k = 0
+                while k < held[o] and slots[start[o] + k] != w:
+                    k += 1
+                if k == held[o]:
+                    while k > 0 and slots[start[o] + k - 1] > w:
+                        slots[start[o] + k] = slots[start[o] + k - 1]
+                        k -= 1
+                    slots[start[o] + k] = w
+                    held[o] += 1
         share_den = np.zeros(Mo)
-        cnt = np.zeros(Mo, np.int64)
-        for r in range(pairs.shape[0]):
-            o = pairs[r] // M
-            share_den[o] += vol[pairs[r] % M]
-            cnt[o] += 1
+        for o in range(Mo):
+            for k in range(held[o]):
+                share_den[o] += vol[slots[start[o] + k]]
         K_sealed = np.zeros(M)
         K_open = np.zeros(M)
-        for r in range(pairs.shape[0]):
-            o = pairs[r] // M
-            w = pairs[r] % M
-            frac = vol[w] / share_den[o] if share_den[o] > 0 else 1.0 / cnt[o]
-            if old_sealed[o]:
-                K_sealed[w] += old_K[o] * frac
-            else:
-                K_open[w] += old_K[o] * frac
+        for o in range(Mo):
+            for k in range(held[o]):
+                w = slots[start[o] + k]
+                frac = vol[w] / share_den[o] if share_den[o] > 0 else 1.0 / held[o]
+                if old_sealed[o]:
+                    K_sealed[w] += old_K[o] * frac
+                else:
+                    K_open[w] += old_K[o] * frac
         return K_sealed, K_open
 
     @_jit

@@ -77,7 +77,7 @@ class AirPockets:
         self.m = model
         self.N = model.n_points
         self.tris = np.asarray(model.triangles)
-        self.ei, self.ej = model.edges[:, 0], model.edges[:, 1]
+        self.ei, self.ej = np.ascontiguousarray(model.edges[:, 0]), np.ascontiguousarray(model.edges[:, 1])
         self.boundary = np.asarray(model.boundary)
         self.P_o = model.atmospheric_pressure_pa
         self._cached_lifted = None
@@ -148,12 +148,14 @@ class AirPockets:
     # -- per step -----------------------------------------------------------
     def _measure(self, x, d, n, M):
         """Volume and projected area per pocket; prism terms only over the pockets' triangles."""
-        if self.compiled:
+        if self.compiled:  # contiguous float arrays: one compiled signature for every caller
+            x, d, n = (np.ascontiguousarray(a, dtype=float) for a in (x, d, n))
             area_t, vol_t = kernels.prism_terms(x, self.pocket_tris, d, n)
         else:
             area_t, vol_t = prism_terms(x, self.pocket_tris, np.maximum(d, 0.0), n)
-        vol = np.bincount(self.pocket_tri_label, weights=vol_t, minlength=M)
-        area = np.bincount(self.pocket_tri_label, weights=area_t, minlength=M)
+        # (float even when empty: bincount gives int64 then)
+        vol = np.bincount(self.pocket_tri_label, weights=vol_t, minlength=M).astype(float, copy=False)
+        area = np.bincount(self.pocket_tri_label, weights=area_t, minlength=M).astype(float, copy=False)
         return vol, area, area_t
 
     def initialise(self, state) -> None:
@@ -228,8 +230,8 @@ class AirPockets:
         # stiffness bound); the rim's normal stiffness per point (_loads).
         loads = kernels.loads if self.compiled else self._loads
         self.point_scale, share, k = loads(self.pocket_tris, self.pocket_tri_label, self.grad_pair,
-                                           len(self.grad_point), d, P - self.P_o, area_t, m.lift_gap_m,
-                                           m.rim_opening_m, self.N)
+                                           len(self.grad_point), np.ascontiguousarray(d, dtype=float),
+                                           P - self.P_o, area_t, m.lift_gap_m, m.rim_opening_m, self.N)
         self.rim_points = np.flatnonzero(k > 0.0)
         self.rim_k, self.rim_n = k[self.rim_points], n[self.rim_points]
         self.grad = share[:, None] * n[self.grad_point]
