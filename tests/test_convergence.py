@@ -272,7 +272,8 @@ def _check_step_convergence(resolution, integrator):
 
 
 _NOT_YET = {
-    "symplectic": "issue 6, open: at resolution 12 the report interval 1/600, 1/1200, 1/2400 s (which moves "
+    "symplectic": "issue 6: on the coarse grid (at the default resolution 30 it agrees within 5%, "
+                  "test_default_scene_converges_with_the_step_at_resolution_30): at resolution 12 the report interval 1/600, 1/1200, 1/2400 s (which moves "
                   "the stable substep a little) gives lifted areas of 182.8 / 181.7 / 171.9 cm2, gaps of 155.8 / "
                   "157.0 / 156.6 cm3 and pulls of 38.77 / 42.02 / 41.45 N at 1.5 s (6.3 and 8.4% apart; one sealed "
                   "pocket each). The hold is not at rest: after the pinch stops the tent rings at about 290 Hz "
@@ -307,7 +308,7 @@ def test_default_scene_converges_with_the_step_quick(integrator):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=_NOT_YET["symplectic"])
-def test_symplectic_report_interval_leaves_the_default_scene_unchanged():
+def test_symplectic_report_interval_at_resolution_12():
     """Symplectic Euler at resolution 12, reporting every 1/600, 1/1200 and 1/2400 s: see
     :func:`_check_step_convergence`."""
     _check_step_convergence(12, "symplectic")
@@ -318,10 +319,14 @@ END_OF_PULL_AND_HOLD = (1.0, 1.5)
 
 
 @pytest.mark.slow
-def test_default_scene_converges_with_the_step_at_resolution_30():
-    """Step convergence at the default resolution 30, implicit Euler (1, 0.5 and 0.25 ms), at the
-    end of the pull (1.0 s) and after the hold (1.5 s): see :func:`_check_step_convergence`."""
-    runs = [_summaries(30, "implicit", f, instants=END_OF_PULL_AND_HOLD) for f in (1.0, 0.5, 0.25)]
+@pytest.mark.parametrize("integrator", ["implicit", "symplectic"])
+def test_default_scene_converges_with_the_step_at_resolution_30(integrator):
+    """Step convergence at the default resolution 30, at the end of the pull (1.0 s) and after the
+    hold (1.5 s): see :func:`_check_step_convergence`. Implicit Euler at 1, 0.5 and 0.25 ms;
+    symplectic Euler reporting every 1/600, 1/1200 and 1/2400 s (its substep is the stable one,
+    about 1/4200 s here, so the report interval moves it a little; halving it outright, measured
+    outside the suite, moves the answer at 1.5 s by 3.8 / 0.1 / 0.3%). 2.5 and 8 minutes."""
+    runs = [_summaries(30, integrator, f, instants=END_OF_PULL_AND_HOLD) for f in (1.0, 0.5, 0.25)]
     for k in range(len(END_OF_PULL_AND_HOLD)):
         _agree([r[k] for r in runs], 0.05)
 
