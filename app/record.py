@@ -44,11 +44,11 @@ def add_record_button(app, gui) -> dict:
         except Exception as e:  # noqa: BLE001 -- a failed recording is reported, the app goes on
             message = f"Recording failed: {e}"
         finally:
-            bar.visible = False
-            button.disabled = False
-            with lock:
+            with lock:  # a click waits for all of it: the new run's status cannot be overwritten
+                bar.visible = False
+                button.disabled = False
+                status.content = message  # after the button: whoever reads it finds the button ready
                 state["busy"] = False
-            status.content = message  # last: whoever reads it finds the button ready again
 
     @button.on_click
     def _(event) -> None:

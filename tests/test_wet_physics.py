@@ -351,15 +351,22 @@ def test_rank_one_term_is_the_boyle_stiffness_of_each_pocket():
 
 
 @pytest.mark.skipif(not _pocket_kernels.AVAILABLE, reason="numba is not installed: only the SciPy labelling exists")
-def test_compiled_pockets_are_the_scipy_pockets():
-    """The pockets' compiled path (numba: a union-find labelling, the pockets' triangles, prism terms,
-    the air carried over, leak and entry, and the loads per point) gives what the SciPy / NumPy path
-    gives: the same labels, numbered alike, on random and
-    disk-shaped lifted sets with 0, 1 and 2 seal rings; and a fast two-pinch pull in which two pockets
-    are born, merge and vent ends at the same positions to the bit, for xpbd and implicit Euler."""
+def test_compiled_pockets_are_the_scipy_pockets(monkeypatch):
+    """The pockets' compiled path (numba: the labelling, the pockets' triangles, prism terms, the
+    air carried over, the closing pockets kept open, leak and entry, and the loads per point) gives
+    what its NumPy / SciPy twins give, to the bit:
+
+    - on random inputs: lifted sets (random and disk-shaped, 0, 1 and 2 seal rings, so that a
+      point can sit in two pockets), old labels that split and merge, sealed and open, with and
+      without leak, entry pressure and rim opening;
+    - over whole runs from the start: a fast two-pinch pull in which two pockets are born, merge
+      and vent (xpbd and implicit), and a leaking one-pinch pull (implicit): the same positions and
+      the same ledger (air trapped, entered, vented)."""
+    P = _pocket_kernels
     sim = make_sim("one_pinch", cloth__resolution=20)
     air, uv = sim.solver.forces.air, np.asarray(sim.model.uv)
     rng = np.random.default_rng(6)
+    branches = {"kept open": 0, "split": 0, "two pockets at a point": 0}
     for trial in range(60):
         if trial % 2:
             lifted = rng.random(air.N) < rng.uniform(0.05, 0.9)
@@ -367,21 +374,62 @@ def test_compiled_pockets_are_the_scipy_pockets():
             centre, radius = rng.random(2), rng.uniform(0.05, 0.4)
             lifted = (np.hypot(*(uv - centre).T) < radius) & (rng.random(air.N) < 0.95)
         air.seal_rings = trial % 3
-        air.compiled = True
-        label, count = air._components(lifted)
-        air.compiled = False
-        label_ref, count_ref = air._components(lifted)
-        assert count == count_ref and np.array_equal(label, label_ref), trial
-    for integrator, seconds in (("xpbd", 0.2), ("implicit", 0.25)):
         out = []
         for compiled in (True, False):
-            sim = make_sim("real_two_pinch_0cm3", cloth__resolution=14, pull__speed_m_s=0.2, pull__height_m=0.12,
-                           pull__points=[[0.25, 0.5], [0.75, 0.5]], solver__integrator=integrator)
-            sim.solver.forces.air.compiled = compiled
-            counts = set()
-            while sim.state.t_s < seconds - 1e-9:
-                sim.step()
-                counts.add(int(sim.state.pocket_sealed.sum()))
-            assert counts == {0, 1, 2} and sim.state.air_vented_pa_m3 > 0.0, counts  # born, merged, vented
-            out.append(sim.state.x.copy())
-        assert np.array_equal(out[0], out[1]), integrator
+            air.compiled, air._cached_lifted = compiled, None
+            label, M = air._labels(lifted)
+            out.append((label, M, air.pocket_tris, air.pocket_tri_label, air.grad_pair, air.grad_point,
+                        air.grad_label, air.grad_points_unique))
+        assert all(np.array_equal(a, b) for a, b in zip(*out)), trial
+        if M == 0:
+            continue
+        # The air's bookkeeping on these pockets, against random old pockets.
+        Mo = int(rng.integers(1, 6))
+        old_label = np.where(rng.random(air.N) < 0.7, rng.integers(0, Mo, air.N), -1)
+        old_label[(old_label == Mo - 1) & lifted] = -1  # the last old pocket has closed (kept open if sealed)
+        old_K, old_sealed = rng.random(Mo) * 10.0, rng.random(Mo) < 0.6
+        vol = np.where(rng.random(M) < 0.2, 0.0, rng.random(M) * 1e-3)
+        area = rng.random(M) * 1e-2
+        kept = P.keep_closing(lifted, old_label, old_K, old_sealed)
+        assert np.array_equal(kept, air._keep_closing(lifted, old_label, old_K, old_sealed))
+        branches["kept open"] += int((kept != lifted).any())
+        both = (old_label >= 0) & (label >= 0)
+        branches["split"] += int(any(len(np.unique(label[both & (old_label == o)])) > 1 for o in range(Mo)))
+        branches["two pockets at a point"] += int(not air.grad_points_unique)
+        carried = P.carry(old_label, label, M, old_K, old_sealed, vol)
+        assert all(np.array_equal(a, b) for a, b in zip(carried, air._carry(old_label, label, M, old_K, old_sealed,
+                                                                                vol)))
+        for dt_s, leak, entry in ((0.0, 0.0, np.inf), (1e-3, 1e-9, 5000.0), (1e-3, 0.0, 1.0)):
+            args = (label, air.boundary, vol, area, *carried, dt_s, 1e-5, leak, entry, air.P_o)
+            assert all(np.array_equal(a, b) for a, b in zip(P.settle(*args), air._settle(*args))), (trial, dt_s)
+        d = rng.random(air.N) * 2e-3
+        dp = rng.normal(0.0, 3000.0, M)
+        area_t = rng.random(len(air.pocket_tris)) * 1e-4
+        for opening in (5e-4, 0.0):
+            args = (air.pocket_tris, air.pocket_tri_label, air.grad_pair, len(air.grad_point), d, dp, area_t,
+                    5e-4, opening, air.N)
+            assert all(np.array_equal(a, b) for a, b in zip(P.loads(*args), air._loads(*args))), trial
+    assert min(branches.values()) > 0, branches  # the random inputs reached every branch
+
+    def run(compiled, integrator, scene, seconds, **overrides):
+        monkeypatch.setattr(P, "AVAILABLE", compiled)  # read when the pockets are built, before initialise
+        sim = make_sim(scene, solver__integrator=integrator, **overrides)
+        assert sim.solver.forces.air.compiled == compiled
+        counts = set()
+        while sim.state.t_s < seconds - 1e-9:
+            sim.step()
+            counts.add(int(sim.state.pocket_sealed.sum()))
+        st = sim.state
+        return counts, st.x.copy(), (st.air_trapped_pa_m3, st.air_entered_pa_m3, st.air_vented_pa_m3)
+
+    fast_two_pinch = dict(cloth__resolution=14, pull__speed_m_s=0.2, pull__height_m=0.12,
+                          pull__points=[[0.25, 0.5], [0.75, 0.5]])
+    for integrator, scene, seconds, overrides in (
+            ("xpbd", "real_two_pinch_0cm3", 0.2, fast_two_pinch),
+            ("implicit", "real_two_pinch_0cm3", 0.25, fast_two_pinch),
+            ("implicit", "one_pinch", 0.3, dict(cloth__resolution=12, air__leak_conductance=1e-9))):
+        (counts, x, ledger), (_, x_ref, ledger_ref) = (run(c, integrator, scene, seconds, **overrides)
+                                                       for c in (True, False))
+        if scene == "real_two_pinch_0cm3":
+            assert counts == {0, 1, 2} and ledger[2] > 0.0, counts  # born, merged, vented
+        assert np.array_equal(x, x_ref) and ledger == ledger_ref, (integrator, scene)

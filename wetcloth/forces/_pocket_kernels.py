@@ -201,8 +201,8 @@ if AVAILABLE:
 
     @_jit
     def keep_closing(lifted, old_label, old_K, old_sealed):
-        """The lifted set of :meth:`pressure.AirPockets._lifted`: plus the points of each sealed
-        pocket that holds air but none of whose points is lifted any more."""
+        """``lifted`` plus the points of each sealed pocket that holds air but none of whose points
+        is lifted any more, as :meth:`pressure.AirPockets._keep_closing` computes it."""
         alive = np.zeros(old_K.shape[0], np.bool_)
         for i in range(lifted.shape[0]):
             if old_label[i] >= 0 and lifted[i]:
@@ -217,7 +217,7 @@ if AVAILABLE:
     @_jit
     def carry(old_label, label, M, old_K, old_sealed, vol):
         """The air each new pocket inherits from old sealed and from old open pockets, as
-        :meth:`pressure.AirPockets.update` shares it (an old pocket's air in proportion to the
+        :meth:`pressure.AirPockets._carry` shares it (an old pocket's air in proportion to the
         new parts' volumes, equal parts if all are flat; the same sums in the same order)."""
         # The (old, new) pairs sorted by old then new pocket, without a general sort: each old
         # pocket's new pockets, usually one, in a short sorted list.
@@ -262,9 +262,9 @@ if AVAILABLE:
 
     @_jit
     def settle(label, boundary, vol, area, K_sealed, K_open, dt_s, floor_film_m, leak_m3_s_pa, entry_pa, P_o):
-        """Open or sealed, leak and entry, pressures and stiffness per pocket, and the pressure
-        difference per point, as :meth:`pressure.AirPockets._finish` computes them. Returns those
-        and the air trapped, vented and entered (the ledger's increments)."""
+        """Open or sealed, leak and entry, pressures and stiffness per pocket, the pressure
+        difference per point, and the air each pocket carried before leak and entry, as
+        :meth:`pressure.AirPockets._settle` computes them."""
         M = vol.shape[0]
         N = label.shape[0]
         sealed = np.ones(M, np.bool_)
@@ -272,33 +272,29 @@ if AVAILABLE:
             if boundary[i] and label[i] >= 0:
                 sealed[label[i]] = False
         K = np.empty(M)
+        K_carried = np.empty(M)
         P = np.empty(M)
         stiffness = np.zeros(M)
-        trapped = 0.0
-        vented = 0.0
-        entered = 0.0
         g = dt_s * P_o * leak_m3_s_pa
         for a in range(M):
             v_eff = max(max(vol[a], floor_film_m * area[a]), 1e-18)
             if sealed[a]:
-                trapped += K_open[a]
                 k = K_sealed[a] + K_open[a]
-                carried = k
+                K_carried[a] = k
                 if dt_s > 0 and leak_m3_s_pa > 0:
                     k = (k + g * P_o) / (1.0 + g / v_eff)
                 if np.isfinite(entry_pa):
                     k = min(max(k, max((P_o - entry_pa) * v_eff, 0.0)), (P_o + entry_pa) * v_eff)
-                entered += k - carried
                 K[a] = k
                 P[a] = k / v_eff
                 if vol[a] > floor_film_m * area[a]:
                     stiffness[a] = k / v_eff**2
             else:
-                vented += K_sealed[a]
                 K[a] = P_o * vol[a]
+                K_carried[a] = K[a]
                 P[a] = P_o
         dp_point = np.zeros(N)
         for i in range(N):
             if label[i] >= 0:
                 dp_point[i] = P[label[i]] - P_o
-        return sealed, K, P, stiffness, dp_point, trapped, vented, entered
+        return sealed, K, P, stiffness, dp_point, K_carried

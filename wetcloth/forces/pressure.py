@@ -83,7 +83,7 @@ class AirPockets:
         self._cached_lifted = None
         self._comp = None
         self.seal_rings = int(model.seal_rings)
-        self.compiled = kernels.AVAILABLE  # labelling, prism terms and loads in numba (False: NumPy / SciPy, the same)
+        self.compiled = kernels.AVAILABLE  # the update's kernels in numba (False: their NumPy / SciPy twins)
         N = self.N
         self.adjacency = sp.csr_matrix((np.ones(2 * len(self.ei)), (np.concatenate([self.ei, self.ej]),
                                                                   np.concatenate([self.ej, self.ei]))), shape=(N, N))
@@ -172,15 +172,21 @@ class AirPockets:
         lifted = ~state.touching
         old_label, old_K, old_sealed = state.pocket_label, state.pocket_air_pa_m3, state.pocket_sealed
         if len(old_K) and len(old_label) == self.N:
-            if self.compiled:
-                return kernels.keep_closing(lifted, old_label, old_K, old_sealed)
-            holds = old_sealed & (old_K > 0)
-            if holds.any():
-                had = old_label >= 0
-                alive = np.bincount(old_label[had & lifted], minlength=len(old_K)) > 0
-                closing = holds & ~alive
-                if closing.any():
-                    lifted = lifted | (had & closing[np.maximum(old_label, 0)])
+            keep_closing = kernels.keep_closing if self.compiled else self._keep_closing
+            lifted = keep_closing(lifted, old_label, old_K, np.asarray(old_sealed, bool))
+        return lifted
+
+    @staticmethod
+    def _keep_closing(lifted, old_label, old_K, old_sealed):
+        """``lifted`` plus the points of each sealed pocket that holds air but none of whose
+        points is lifted any more."""
+        holds = old_sealed & (old_K > 0)
+        if holds.any():
+            had = old_label >= 0
+            alive = np.bincount(old_label[had & lifted], minlength=len(old_K)) > 0
+            closing = holds & ~alive
+            if closing.any():
+                lifted = lifted | (had & closing[np.maximum(old_label, 0)])
         return lifted
 
     def update(self, state, x: np.ndarray, d: np.ndarray, n: np.ndarray, dt_s: float) -> None:
@@ -188,24 +194,30 @@ class AirPockets:
         label, M = self._labels(self._lifted(state))
         vol, area, area_t = self._measure(x, d, n, M)
         old_label, old_K = state.pocket_label, state.pocket_air_pa_m3
-        K_sealed, K_open = np.zeros(M), np.zeros(M)  # air carried from old sealed / old open pockets
-        if self.compiled and len(old_K) and len(old_label) == self.N:
-            K_sealed, K_open = kernels.carry(old_label, label, M, old_K, state.pocket_sealed, vol)
-            self._finish(state, n, d, label, vol, area, K_sealed, K_open, dt_s, area_t)
-            return
+        if len(old_K) and len(old_label) == self.N:
+            carry = kernels.carry if self.compiled else self._carry
+            K_sealed, K_open = carry(old_label, label, M, old_K, np.asarray(state.pocket_sealed, bool), vol)
+        else:
+            K_sealed, K_open = np.zeros(M), np.zeros(M)
+        self._finish(state, n, d, label, vol, area, K_sealed, K_open, dt_s, area_t)
+
+    @staticmethod
+    def _carry(old_label, label, M, old_K, old_sealed, vol):
+        """The air each new pocket inherits from old sealed and from old open pockets: an old
+        pocket splits its air in proportion to the new parts' volumes (equal parts if they are
+        all flat); merged pockets add up."""
+        K_sealed, K_open = np.zeros(M), np.zeros(M)
         both = (old_label >= 0) & (label >= 0)
-        if both.any() and len(old_K):
+        if both.any():
             pairs = np.unique(old_label[both] * M + label[both])
             o, w = np.divmod(pairs, M)
             share_den = np.bincount(o, weights=vol[w], minlength=len(old_K))
-            # An old pocket splits its air in proportion to the new parts' volumes
-            # (equal parts if they are all flat); merged pockets add up.
             cnt = np.bincount(o, minlength=len(old_K))
             frac = np.where(share_den[o] > 0, vol[w] / np.where(share_den[o] > 0, share_den[o], 1.0), 1.0 / cnt[o])
-            was_sealed = state.pocket_sealed[o]
+            was_sealed = old_sealed[o]
             K_sealed = np.bincount(w, weights=np.where(was_sealed, old_K[o] * frac, 0.0), minlength=M)
             K_open = np.bincount(w, weights=np.where(was_sealed, 0.0, old_K[o] * frac), minlength=M)
-        self._finish(state, n, d, label, vol, area, K_sealed, K_open, dt_s, area_t)
+        return K_sealed, K_open
 
     def _finish(self, state, n, d, label, vol, area, K_sealed, K_open, dt_s, area_t):
         """Open or sealed, the ledger of air flows, leak and entry, then pressure and force data.
@@ -216,12 +228,14 @@ class AirPockets:
         """
         m = self.m
         settle = kernels.settle if self.compiled else self._settle
-        sealed, K, P, self.stiffness, state.point_dp_pa, trapped, vented, entered = settle(
+        sealed, K, P, self.stiffness, state.point_dp_pa, K_carried = settle(
             label, self.boundary, vol, area, K_sealed, K_open, float(dt_s), m.floor_film_m,
             m.leak_conductance_m3_s_pa, m.entry_pressure_pa, self.P_o)
-        state.air_trapped_pa_m3 += trapped
-        state.air_vented_pa_m3 += vented
-        state.air_entered_pa_m3 += entered
+        # The ledger: open air that ends up sealed was trapped, sealed air that ends up open vented;
+        # leak and entry change the sealed pockets' air from what they carried.
+        state.air_trapped_pa_m3 += float(K_open[sealed].sum())
+        state.air_vented_pa_m3 += float(K_sealed[~sealed].sum())
+        state.air_entered_pa_m3 += float((K - K_carried)[sealed].sum())
         state.pocket_label, state.pocket_air_pa_m3, state.pocket_sealed = label, K, sealed
         state.pocket_volume_m3, state.pocket_pressure_pa = vol, P
         # Force scale per point: sum over its pocket triangles of (P - P_o) A_T / 3, A_T the loaded
@@ -239,12 +253,11 @@ class AirPockets:
     @staticmethod
     def _settle(label, boundary, vol, area, K_sealed, K_open, dt_s, floor_film_m, leak_m3_s_pa, entry_pa, P_o):
         """Per pocket: sealed, its air K, pressure and Boyle stiffness; per point its pressure
-        difference; and the ledger's increments (air trapped, vented, entered)."""
+        difference; and per pocket the air it carried before leak and entry (for the ledger)."""
         open_ = np.zeros(len(vol), bool)
         open_[label[boundary & (label >= 0)]] = True
         sealed = ~open_
         v_eff = np.maximum(np.maximum(vol, floor_film_m * area), 1e-18)
-        trapped, vented = float(K_open[sealed].sum()), float(K_sealed[open_].sum())
         K = np.where(sealed, K_sealed + K_open, P_o * vol)
         K_carried = K
         if dt_s > 0 and leak_m3_s_pa > 0:
@@ -255,7 +268,6 @@ class AirPockets:
             # Past the capillary entry pressure air breaks in until P_o - P = p_entry, and
             # is pushed out past the same meniscus when P - P_o exceeds it.
             K = np.where(sealed, np.clip(K, np.maximum((P_o - entry_pa) * v_eff, 0.0), (P_o + entry_pa) * v_eff), K)
-        entered = float((K - K_carried)[sealed].sum())
         P = np.where(sealed, K / v_eff, P_o)
         dp_point = np.zeros(len(label))
         has = label >= 0
@@ -265,7 +277,7 @@ class AirPockets:
         # pocket is as stiff as a sealed one against the other way (without it, a light
         # cloth over a capped pocket is thrown from one cap to the other step by step).
         stiffness = np.where(sealed & (vol > floor_film_m * area), K / v_eff**2, 0.0)
-        return sealed, K, P, stiffness, dp_point, trapped, vented, entered
+        return sealed, K, P, stiffness, dp_point, K_carried
 
     @staticmethod
     def _loads(tris, tri_label, grad_pair, n_pairs, d, dp, area_t, lift_gap_m, opening_m, N):

@@ -43,8 +43,9 @@ on them (each constraint's correction over h^2: XPBD's impulses conserve
 momentum, so this is the force that holds the cloth).
 
 With numba the substeps run in one compiled loop (:func:`_xpbd_kernels.substeps`),
-the NumPy path below being its reference; the pockets are relabelled in NumPy/SciPy
-at each step's start and wherever a point touches or lifts.
+the NumPy path below being its reference; the loop hands back for the pockets'
+update (AirPockets.update, itself compiled in forces/_pocket_kernels.py) at each
+step's start and wherever a point touches or lifts.
 
 Its limit (measured, README): the suction of a sealed pocket accelerates a light
 cloth at thousands of g (5 kPa on 0.13 kg/m^2 moves a point 2.7 cm in a substep of
@@ -313,7 +314,7 @@ class SmallStepsXPBD(Solver):
 
     def _step_compiled(self, state, control, dt: float) -> None:
         """The step of :meth:`_step` with its substeps in one compiled loop (kernels.substeps), left
-        only where the pockets are relabelled and measured (AirPockets.update, in NumPy/SciPy)."""
+        only where the pockets are relabelled and measured (AirPockets.update)."""
         m = self.model
         n_sub = self.substeps
         x, v = state.x, state.v
