@@ -33,6 +33,32 @@ if AVAILABLE:
         return i
 
     @_jit
+    def _distinct_per_bucket(bucket, value, n_buckets):
+        """For (bucket, value) pairs: each bucket's distinct values in ascending order, at
+        ``slots[start[b]:start[b] + held[b]]``. Without a general sort (numba compiles np.unique
+        and np.argsort slowly): a bucket holds one or two values as a rule, kept sorted on insertion."""
+        start = np.zeros(n_buckets + 1, np.int64)
+        for r in range(bucket.shape[0]):
+            start[bucket[r] + 1] += 1
+        for b in range(n_buckets):
+            start[b + 1] += start[b]
+        held = np.zeros(n_buckets, np.int64)
+        slots = np.empty(max(bucket.shape[0], 1), np.int64)
+        for r in range(bucket.shape[0]):
+            b = bucket[r]
+            v = value[r]
+            k = 0
+            while k < held[b] and slots[start[b] + k] != v:
+                k += 1
+            if k == held[b]:  # new: shift the larger ones up
+                while k > 0 and slots[start[b] + k - 1] > v:
+                    slots[start[b] + k] = slots[start[b] + k - 1]
+                    k -= 1
+                slots[start[b] + k] = v
+                held[b] += 1
+        return start, held, slots
+
+    @_jit
     def pocket_labels(lifted, indptr, indices, rings, ei, ej):
         """Label lifted points by pocket (-1 for the others) and count the pockets.
 
@@ -151,31 +177,13 @@ if AVAILABLE:
                     pocket_tris[i, c] = tris[t, c]
                 pocket_label[i] = tri_label[t]
                 i += 1
-        # The pairs sorted by point then pocket, without a general sort (numba compiles np.argsort
-        # and np.unique slowly): each point's pockets, usually one, in a short sorted list.
+        # The pairs sorted by point then pocket: each point's pockets, usually one.
         N = label.shape[0]
-        start = np.zeros(N + 1, np.int64)  # at most one slot per (corner, point) occurrence
+        corner_label = np.empty(3 * count, np.int64)
         for i in range(count):
             for c in range(3):
-                start[pocket_tris[i, c] + 1] += 1
-        for p in range(N):
-            start[p + 1] += start[p]
-        held = np.zeros(N, np.int64)  # distinct pockets of each point so far
-        slots = np.empty(3 * count, np.int64)
-        for i in range(count):
-            for c in range(3):
-                p = pocket_tris[i, c]
-                lab = pocket_label[i]
-                k = 0
-                while k < held[p] and slots[start[p] + k] != lab:
-                    k += 1
-                if k == held[p]:  # new: insert keeping the point's list sorted
-                    k = held[p]
-                    while k > 0 and slots[start[p] + k - 1] > lab:
-                        slots[start[p] + k] = slots[start[p] + k - 1]
-                        k -= 1
-                    slots[start[p] + k] = lab
-                    held[p] += 1
+                corner_label[3 * i + c] = pocket_label[i]
+        start, held, slots = _distinct_per_bucket(pocket_tris.reshape(-1), corner_label, N)
         first = np.zeros(N + 1, np.int64)  # pair index of each point's first pocket
         for p in range(N):
             first[p + 1] = first[p] + held[p]
@@ -219,31 +227,11 @@ if AVAILABLE:
         """The air each new pocket inherits from old sealed and from old open pockets, as
         :meth:`pressure.AirPockets._carry` shares it (an old pocket's air in proportion to the
         new parts' volumes, equal parts if all are flat; the same sums in the same order)."""
-        # The (old, new) pairs sorted by old then new pocket, without a general sort: each old
-        # pocket's new pockets, usually one, in a short sorted list.
+        # The (old, new) pairs sorted by old then new pocket: each old pocket's new pockets,
+        # usually one.
         Mo = old_K.shape[0]
-        N = label.shape[0]
-        start = np.zeros(Mo + 1, np.int64)
-        for i in range(N):
-            if old_label[i] >= 0 and label[i] >= 0:
-                start[old_label[i] + 1] += 1
-        for o in range(Mo):
-            start[o + 1] += start[o]
-        held = np.zeros(Mo, np.int64)
-        slots = np.empty(max(start[Mo], 1), np.int64)
-        for i in range(N):
-            o = old_label[i]
-            w = label[i]
-            if o >= 0 and w >= 0:
-                k = 0
-                while k < held[o] and slots[start[o] + k] != w:
-                    k += 1
-                if k == held[o]:
-                    while k > 0 and slots[start[o] + k - 1] > w:
-                        slots[start[o] + k] = slots[start[o] + k - 1]
-                        k -= 1
-                    slots[start[o] + k] = w
-                    held[o] += 1
+        both = (old_label >= 0) & (label >= 0)
+        start, held, slots = _distinct_per_bucket(old_label[both], label[both], Mo)
         share_den = np.zeros(Mo)
         for o in range(Mo):
             for k in range(held[o]):
