@@ -48,7 +48,8 @@ DEFAULT_RESOLUTION = 30
 # loop): shown beside the resolution choice.
 MEASURED_COST_S_PER_S: dict[str, dict[int, float]] = {
     "xpbd": {10: 0.09, 12: 0.07, 16: 0.14, 20: 0.13, 25: 0.17, 30: 0.23, 40: 0.38, 50: 0.53},
-    "projective": {10: 1.36, 12: 1.44, 16: 1.67, 20: 2.27, 25: 2.74, 30: 3.62, 40: 4.39, 50: 9.74},
+    # projective at its default of 80 substeps of 4 passes (one run, 0.3 s, 17 December, the machine shared)
+    "projective": {10: 21.8, 12: 21.6, 16: 22.9, 20: 24.7, 25: 36.3, 30: 53.2, 40: 68.9, 50: 149.0},
     "implicit": {10: 5.4, 12: 4.7, 16: 9.5, 20: 17.1},
     "symplectic": {10: 24.9, 12: 31.5, 16: 50.7, 20: 72.0},
 }

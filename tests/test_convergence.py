@@ -280,11 +280,12 @@ _NOT_YET = {
                   "(fastest point 1.24 m/s on average over the hold, implicit 0.001 m/s) and the ringing ratchets "
                   "air in at the cap; the pressure force, along the normal only, does work the air does not "
                   "(test_wet_physics.py::test_pressure_force_does_the_work_of_the_air[in_plane])",
-    "projective": "issue 6, open: projective dynamics (10 substeps of one local/global pass) vents the default "
-                  "scene at resolution 12 at every step, where implicit Euler keeps one sealed pocket: lifted areas "
-                  "of 637.5 / 654.9 / 771.9 cm2 and pulls of 0.73 / 0.54 / 0.55 N at 1.5 s for 1/60, 1/120 and "
-                  "1/240 s (21% apart); its one isotropic matrix drags the sealed rim off the table at these "
-                  "passes (README, integrators: why XPBD won)",
+    "projective": "issue 6, open: on the coarse grid (at the default resolution 30 it agrees within 3%, "
+                  "test_default_scene_converges_with_the_step_at_resolution_30): at resolution 12, 80 substeps "
+                  "of 4 passes at 1/60, 1/120 and 1/240 s give lifted areas of 158.9 / 162.2 / 174.0 cm2, gaps "
+                  "of 153.7 / 157.7 / 156.1 cm3 and pulls of 53.33 / 45.22 / 42.76 N at 1.5 s (one sealed pocket "
+                  "each; implicit 156.9 cm2, 151.0 cm3, 54.93 N). At the smaller steps the hold rings (fastest "
+                  "point 0.9 and 1.3 m/s) and air ratchets in at the cap, as with symplectic Euler on this grid",
     "xpbd": "issue 6 and 7, open: xpbd converges at first order with a large constant on the default scene "
             "(lifted area 282.9 / 238.9 / 203.6 cm2, pull 8.89 / 20.90 / 29.76 N at 1/60, 1/120, 1/240 s with 20 "
             "substeps; implicit 156.9 cm2, 54.9 N): one Gauss-Seidel pass a substep cannot hold the suction "
@@ -297,14 +298,22 @@ def _integrator_params(names):
             for i in names]
 
 
-@pytest.mark.parametrize("integrator",
-                         _integrator_params([i for i in INTEGRATORS if i != "symplectic"] + ["projective"]))
+@pytest.mark.parametrize("integrator", _integrator_params([i for i in INTEGRATORS if i != "symplectic"]))
 def test_default_scene_converges_with_the_step_quick(integrator):
     """Step convergence (quick, resolution 12): see :func:`_check_step_convergence`. The integrators
     that do not converge yet are strict expected failures, with their numbers. Symplectic Euler's
-    step is its stable substep, not a user's choice (``solver.dt_s`` only sets how often it reports);
-    its run, 2.5 minutes here, is the slow test below."""
+    step is its stable substep, not a user's choice (``solver.dt_s`` only sets how often it reports),
+    and projective dynamics at its default (80 substeps of 4 passes) takes over two minutes here:
+    theirs are the slow tests below."""
     _check_step_convergence(12, integrator)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=_NOT_YET["projective"])
+def test_projective_steps_at_resolution_12():
+    """Projective dynamics at resolution 12 and steps of 1/60, 1/120 and 1/240 s (80 substeps of 4
+    passes each): see :func:`_check_step_convergence`."""
+    _check_step_convergence(12, "projective")
 
 
 @pytest.mark.slow
@@ -320,13 +329,14 @@ END_OF_PULL_AND_HOLD = (1.0, 1.5)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("integrator", ["implicit", "symplectic"])
+@pytest.mark.parametrize("integrator", ["implicit", "symplectic", "projective"])
 def test_default_scene_converges_with_the_step_at_resolution_30(integrator):
     """Step convergence at the default resolution 30, at the end of the pull (1.0 s) and after the
     hold (1.5 s): see :func:`_check_step_convergence`. Implicit Euler at 1, 0.5 and 0.25 ms;
     symplectic Euler reporting every 1/600, 1/1200 and 1/2400 s (its substep is the stable one,
     about 1/4200 s here, so the report interval moves it a little; halving it outright, measured
-    outside the suite, moves the answer at 1.5 s by 3.8 / 0.1 / 0.3%). 2.5 and 8 minutes."""
+    outside the suite, moves the answer at 1.5 s by 3.8 / 0.1 / 0.3%); projective dynamics at
+    1/60, 1/120 and 1/240 s of 80 substeps of 4 passes. 2.5, 8 and 6 minutes."""
     runs = [_summaries(30, integrator, f, instants=END_OF_PULL_AND_HOLD) for f in (1.0, 0.5, 0.25)]
     for k in range(len(END_OF_PULL_AND_HOLD)):
         _agree([r[k] for r in runs], 0.05)

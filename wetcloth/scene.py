@@ -124,10 +124,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "integrator": Key("str", "xpbd", "time integrator", choices=("symplectic", "implicit", "projective", "xpbd")),
         "dt_s": _f(0.0, 0.0, 0.1, "step size; 0 picks the integrator's default (xpbd and projective 1/60 s: one frame; "
                    "symplectic 1/600 s with stable substeps; implicit 1/1000 s)"),
-        "substeps": Key("int", 0, "xpbd, projective: substeps per step (0 picks the default: xpbd 20, projective 10); "
+        "substeps": Key("int", 0, "xpbd, projective: substeps per step (0 picks the default: xpbd 20, projective 80); "
                         "the cost grows in proportion, the error falls about in proportion", 0, 10000),
         "iterations": Key("int", 0, "xpbd: constraint passes per substep; projective: local/global passes per substep "
-                          "(0 picks the default, 1); each costs about one substep", 0, 1000),
+                          "(0 picks the default: xpbd 1, projective 4); each costs about one substep", 0, 1000),
         "gravity_m_s2": _f(9.8, 0.0, 100.0, "gravitational acceleration G (thesis eq. 3.3)"),
         "cg_tolerance": _f(1e-4, 0.0, 0.1, "implicit: relative residual at which conjugate gradients stops", lo_open=True),
         "cg_max_iterations": Key("int", 1000, "implicit: iteration cap of conjugate gradients", 1, 100000),
