@@ -16,7 +16,7 @@ import scipy.sparse as sp
 from . import cloth
 from .colliders import Collider, make_collider
 from .forces.adhesion import cohesive_range_m, work_of_adhesion_j_m2
-from .scene import SceneError
+from .scene import DEFAULT_DT_S, DEFAULT_ITERATIONS, DEFAULT_SUBSTEPS, SceneError
 from .state import State
 
 
@@ -131,19 +131,6 @@ class Model:
 
     def initial_state(self) -> State:
         return State.initial(self)
-
-
-# Implicit Euler is stable at far larger steps, but at 1/240 s a rising tent peels
-# several rings of contact per step (more solver passes) and sealed pockets fragment
-# at the rim; 1 ms agrees with the symplectic reference (see README).
-DEFAULT_DT_S = {"symplectic": 1.0 / 600.0, "implicit": 1.0 / 1000.0, "projective": 1.0 / 60.0, "xpbd": 1.0 / 60.0}
-# Substeps per step and passes per substep (projective, xpbd) when the scene gives 0. xpbd's are
-# the fast preview's (README: its default is fast, not converged). Projective dynamics' are the
-# cheapest measured that keep the default scene's tent sealed and converged with the step at
-# resolution 30 (80 x 4: within 3% of implicit Euler there, 1.5 s of it in 54 s against 78 s); at
-# 10 x 1 the tent vented at every step, at 40 x 4 its gap at the end of the pull was 8% short.
-DEFAULT_SUBSTEPS = {"projective": 80, "xpbd": 20}
-DEFAULT_ITERATIONS = {"projective": 4, "xpbd": 1}
 
 
 def _place(collider: Collider, size_m: float, uv: np.ndarray, gap_m: float) -> tuple[np.ndarray, np.ndarray]:

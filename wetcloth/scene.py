@@ -23,6 +23,20 @@ MESHES_DIR = ASSETS_DIR / "meshes"
 
 INF = math.inf
 
+# The solver's defaults where the scene gives 0 (the keys' help below names them).
+# Implicit Euler is stable at far larger steps, but at 1/240 s a rising tent peels
+# several rings of contact per step (more solver passes) and sealed pockets fragment
+# at the rim; 1 ms agrees with the symplectic reference (see README).
+DEFAULT_DT_S = {"symplectic": 1.0 / 600.0, "implicit": 1.0 / 1000.0, "projective": 1.0 / 60.0, "xpbd": 1.0 / 60.0}
+# Substeps per step and passes per substep (projective, xpbd). xpbd's are the fast preview's
+# (README: its default is fast, not converged). Projective dynamics' are the cheapest measured
+# that keep the default scene's tent sealed and converged with the step at resolution 30 (80 x 4:
+# within 2.9% across steps, and within 1.3% of implicit Euler at the end of the pull and the hold;
+# 1.5 s of it in 54 s against implicit's 78 s); at 10 x 1 the tent vented at every step, at 40 x 4
+# its gap at the end of the pull was 8% short.
+DEFAULT_SUBSTEPS = {"projective": 80, "xpbd": 20}
+DEFAULT_ITERATIONS = {"projective": 4, "xpbd": 1}
+
 
 class SceneError(ValueError):
     """A user's mistake in a scene file, an override or a command-line flag."""
@@ -124,10 +138,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "integrator": Key("str", "xpbd", "time integrator", choices=("symplectic", "implicit", "projective", "xpbd")),
         "dt_s": _f(0.0, 0.0, 0.1, "step size; 0 picks the integrator's default (xpbd and projective 1/60 s: one frame; "
                    "symplectic 1/600 s with stable substeps; implicit 1/1000 s)"),
-        "substeps": Key("int", 0, "xpbd, projective: substeps per step (0 picks the default: xpbd 20, projective 80); "
+        "substeps": Key("int", 0, "xpbd, projective: substeps per step (0 picks the default: "
+                        f"xpbd {DEFAULT_SUBSTEPS['xpbd']}, projective {DEFAULT_SUBSTEPS['projective']}); "
                         "the cost grows in proportion, the error falls about in proportion", 0, 10000),
         "iterations": Key("int", 0, "xpbd: constraint passes per substep; projective: local/global passes per substep "
-                          "(0 picks the default: xpbd 1, projective 4); each costs about one substep", 0, 1000),
+                          f"(0 picks the default: xpbd {DEFAULT_ITERATIONS['xpbd']}, projective "
+                          f"{DEFAULT_ITERATIONS['projective']}); each costs about one substep", 0, 1000),
         "gravity_m_s2": _f(9.8, 0.0, 100.0, "gravitational acceleration G (thesis eq. 3.3)"),
         "cg_tolerance": _f(1e-4, 0.0, 0.1, "implicit: relative residual at which conjugate gradients stops", lo_open=True),
         "cg_max_iterations": Key("int", 1000, "implicit: iteration cap of conjugate gradients", 1, 100000),
