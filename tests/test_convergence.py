@@ -274,9 +274,10 @@ def _check_step_convergence(resolution, integrator):
 _NOT_YET = {
     "symplectic": "issue 6: on the coarse grid (at the default resolution 30 it agrees within 5%, "
                   "test_default_scene_converges_with_the_step_at_resolution_30): at resolution 12 the report "
-                  "interval 1/600, 1/1200, 1/2400 s (which moves the stable substep a little) gives lifted areas of 182.8 / 181.7 / 171.9 cm2, gaps of 155.8 / "
-                  "157.0 / 156.6 cm3 and pulls of 38.77 / 42.02 / 41.45 N at 1.5 s (6.3 and 8.4% apart; one sealed "
-                  "pocket each). The hold is not at rest: after the pinch stops the tent rings at about 290 Hz "
+                  "interval 1/600, 1/1200, 1/2400 s (which moves the stable substep a little) gives lifted areas "
+                  "of 182.8 / 181.7 / 171.9 cm2, gaps of 155.8 / 157.0 / 156.6 cm3 and pulls of 38.77 / 42.02 / "
+                  "41.45 N at 1.5 s (6.3 and 8.4% apart; one sealed pocket each). The hold is not at rest: after "
+                  "the pinch stops the tent rings at about 290 Hz "
                   "(fastest point 1.24 m/s on average over the hold, implicit 0.001 m/s) and the ringing ratchets "
                   "air in at the cap; the pressure force, along the normal only, does work the air does not "
                   "(test_wet_physics.py::test_pressure_force_does_the_work_of_the_air[in_plane])",
