@@ -287,10 +287,12 @@ _NOT_YET = {
                   "of 153.7 / 157.7 / 156.1 cm3 and pulls of 53.33 / 45.22 / 42.76 N at 1.5 s (one sealed pocket "
                   "each; implicit 156.9 cm2, 151.0 cm3, 54.93 N). At the smaller steps the hold rings (fastest "
                   "point 0.9 and 1.3 m/s) and air ratchets in at the cap, as with symplectic Euler on this grid",
-    "xpbd": "issue 6 and 7, open: xpbd converges at first order with a large constant on the default scene "
-            "(lifted area 282.9 / 238.9 / 203.6 cm2, pull 8.89 / 20.90 / 29.76 N at 1/60, 1/120, 1/240 s with 20 "
-            "substeps; implicit 156.9 cm2, 54.9 N): one Gauss-Seidel pass a substep cannot hold the suction "
-            "(README, integrators)",
+    "xpbd": "issue 6, open: on the coarse grid (at the default resolution 30 it agrees within 5% at 1.5 s, "
+            "test_default_scene_converges_with_the_step_at_resolution_30): at resolution 12, 120 substeps of "
+            "4 passes at 1/60, 1/120 and 1/240 s give lifted areas of 177.9 / 186.1 / 190.4 cm2, gaps of "
+            "150.2 / 148.1 / 153.1 cm3 and pulls of 40.41 / 39.76 / 35.67 N at 1.5 s (one sealed pocket each; "
+            "implicit 156.9 cm2, 151.0 cm3, 54.93 N). The hold rings and air ratchets in at the cap, as with "
+            "symplectic Euler on this grid",
 }
 
 
@@ -329,17 +331,31 @@ def test_symplectic_report_interval_at_resolution_12():
 END_OF_PULL_AND_HOLD = (1.0, 1.5)
 
 
+_XPBD_END_OF_PULL = (
+    "issue 6, open: xpbd at the default resolution 30, 120 substeps of 4 passes at 1/60, 1/120 and 1/240 s, "
+    "at the end of the pull (1.0 s): lifted areas of 109.45 / 115.12 / 110.13 cm2 (5.2% apart; gaps "
+    "98.7 / 100.6 / 100.0 cm3 and pulls 37.77 / 37.34 / 37.70 N agree within 2%). Its rim rings: over the "
+    "hold the lifted area moves within a band of 3 to 4% (110.7 to 114.2 cm2 at 1/60 s, 111.4 to 115.5 at "
+    "1/240 s), so a snapshot of it passes or misses 5% by the phase of the ringing")
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("integrator", ["implicit", "symplectic", "projective"])
-def test_default_scene_converges_with_the_step_at_resolution_30(integrator):
+@pytest.mark.parametrize("integrator,instants", [
+    ("implicit", END_OF_PULL_AND_HOLD), ("symplectic", END_OF_PULL_AND_HOLD), ("projective", END_OF_PULL_AND_HOLD),
+    ("xpbd", END_OF_PULL_AND_HOLD[1:]),
+    pytest.param("xpbd", END_OF_PULL_AND_HOLD[:1], marks=pytest.mark.xfail(strict=True, reason=_XPBD_END_OF_PULL))],
+    ids=["implicit", "symplectic", "projective", "xpbd-after-the-hold", "xpbd-end-of-pull"])
+def test_default_scene_converges_with_the_step_at_resolution_30(integrator, instants):
     """Step convergence at the default resolution 30, at the end of the pull (1.0 s) and after the
-    hold (1.5 s): see :func:`_check_step_convergence`. Implicit Euler at 1, 0.5 and 0.25 ms;
-    symplectic Euler reporting every 1/600, 1/1200 and 1/2400 s (its substep is the stable one,
-    about 1/4200 s here, so the report interval moves it a little; halving it outright, measured
-    outside the suite, moves the answer at 1.5 s by 3.8 / 0.1 / 0.3%); projective dynamics at
-    1/60, 1/120 and 1/240 s of 80 substeps of 4 passes. 2.5, 8 and 6 minutes."""
-    runs = [_summaries(30, integrator, f, instants=END_OF_PULL_AND_HOLD) for f in (1.0, 0.5, 0.25)]
-    for k in range(len(END_OF_PULL_AND_HOLD)):
+    hold (1.5 s, the issue's instant): see :func:`_check_step_convergence`. Implicit Euler at 1, 0.5
+    and 0.25 ms; symplectic Euler reporting every 1/600, 1/1200 and 1/2400 s (its substep is the
+    stable one, about 1/4200 s here, so the report interval moves it a little; halving it outright,
+    measured outside the suite, moves the answer at 1.5 s by 3.8 / 0.1 / 0.3%); projective dynamics
+    at 1/60, 1/120 and 1/240 s of 80 substeps of 4 passes; xpbd at the same steps of 120 substeps of
+    4 passes (after the hold; at the end of the pull its lifted area misses, strict xfail). 2.5, 8, 6
+    and 1 minutes."""
+    runs = [_summaries(30, integrator, f, instants=instants) for f in (1.0, 0.5, 0.25)]
+    for k in range(len(instants)):
         _agree([r[k] for r in runs], 0.05)
 
 

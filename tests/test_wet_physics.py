@@ -425,7 +425,7 @@ def test_compiled_pockets_are_the_scipy_pockets(monkeypatch):
     fast_two_pinch = dict(cloth__resolution=14, pull__speed_m_s=0.2, pull__height_m=0.12,
                           pull__points=[[0.25, 0.5], [0.75, 0.5]])
     for integrator, scene, seconds, overrides in (
-            ("xpbd", "real_two_pinch_0cm3", 0.2, fast_two_pinch),
+            ("xpbd", "real_two_pinch_0cm3", 0.25, fast_two_pinch),
             ("implicit", "real_two_pinch_0cm3", 0.25, fast_two_pinch),
             ("implicit", "one_pinch", 0.3, dict(cloth__resolution=12, air__leak_conductance=1e-9))):
         (counts, x, ledger), (_, x_ref, ledger_ref) = (run(c, integrator, scene, seconds, **overrides)

@@ -3,7 +3,7 @@
 The physical-law tests of test_core_physics.py and test_wet_physics.py run it
 too (tests/conftest.py, INTEGRATORS). These check what is particular to it: the
 pull is the cloth's weight (XPBD's impulses conserve momentum), the pockets'
-pressure solves Boyle's law implicitly, the substeps converge at first order,
+pocket passes solve Boyle's law implicitly, the substeps converge at first order,
 the compiled sweep is the NumPy sweep, it is stable at every corner of the
 parameter box at its largest accepted step, and its knobs are validated.
 """
@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from wetcloth import SceneError, observables
+from wetcloth.scene import DEFAULT_ITERATIONS
 from wetcloth.solvers import _xpbd_kernels
 from wetcloth.solvers.xpbd import SmallStepsXPBD
 
@@ -37,11 +38,11 @@ def test_pull_of_a_hanging_cloth_at_rest_is_its_weight():
     assert observables.pull_force_n(sim.model, sim.state) == pytest.approx(weight, rel=0.01)
 
 
-def test_pocket_pressure_solves_boyle_implicitly():
-    """Boyle (eq. 3.8) at the end of the substep: the pressure difference q that the solver applies to
-    a sealed pocket satisfies (q + P_o) (V* + c q) = K, with V* the volume after the prediction and
-    c q the volume the pressure's own displacement adds (relative 1e-12); and the displacement
-    h^2 q g / m it applies does change the volume by c q."""
+def test_pocket_passes_solve_boyle_implicitly():
+    """Boyle (eq. 3.8) implicit in the substep: from a predicted state x*, the pocket constraint's passes
+    alone converge to the pressure difference q with (q + P_o) (V* + c q) = K (relative 1e-9), V* the
+    volume at x* and c q the volume that q's own displacement h^2 q g / m adds (c = h^2 sum |g|^2 / m);
+    the points end displaced by exactly that (the volume V* + c q, relative 1e-9)."""
     sim = make_sim(None, cloth__resolution=10, cloth__wetness=1.0, air__initial_volume_cm3=400.0,
                    pull__points=[[0.5, 0.5]], pull__hold_edge=True, solver__integrator="xpbd")
     sim.advance(0.1, record=False)
@@ -52,48 +53,70 @@ def test_pocket_pressure_solves_boyle_implicitly():
     air.update(st, x, d, n, 0.0)
     k = int(np.flatnonzero(st.pocket_sealed)[0])
     assert air.stiffness[k] > 0
+    pt, lab, g = air.grad_point, air.grad_label, air.grad
+    M = len(st.pocket_pressure_pa)
+    V_ref = np.asarray(st.pocket_volume_m3, float).copy()
+    boyle = (air.stiffness > 0) & st.pocket_sealed
+    q_now = st.pocket_pressure_pa - sim.model.atmospheric_pressure_pa
+    cs = np.bincount(lab, weights=(g * g).sum(axis=1) * s.inv_mass[pt], minlength=M)
     rng = np.random.default_rng(3)
     x_pred = x + 1e-4 * rng.standard_normal(x.shape) * s.free[:, None]
-    q = s._pressure(st, air, x_pred, x, h, np.asarray(st.pocket_volume_m3, float))[k]
+    xs, lam = x_pred.copy(), np.zeros(M)
+    no_contact = np.zeros(len(x), bool)  # the object's cap on suction's pull stays out of this check
+    for _ in range(30):
+        s._pocket_pass(st, air, xs, x, d, n, no_contact, h, cs, lam, x, V_ref, boyle, q_now)
+    q = lam[k] / (h * h)
     P_o = sim.model.atmospheric_pressure_pa
-    sel = air.grad_label == k
-    pt, g = air.grad_point[sel], air.grad[sel]
-    V_star = st.pocket_volume_m3[k] + float((g * (x_pred[pt] - x[pt])).sum())
-    c = h * h * float(((g * g).sum(axis=1) * s.inv_mass[pt]).sum())
-    K = st.pocket_air_pa_m3[k]
-    assert (q + P_o) * (V_star + c * q) == pytest.approx(K, rel=1e-12)
-    moved = h * h * q * g * s.inv_mass[pt, None]
-    assert float((g * moved).sum()) == pytest.approx(c * q, rel=1e-12)
+    sel = lab == k
+    V_star = V_ref[k] + float((g[sel] * (x_pred[pt[sel]] - x[pt[sel]])).sum())
+    c = h * h * cs[k]
+    assert (q + P_o) * (V_star + c * q) == pytest.approx(st.pocket_air_pa_m3[k], rel=1e-9)
+    V_end = V_ref[k] + float((g[sel] * (xs[pt[sel]] - x[pt[sel]])).sum())
+    assert V_end == pytest.approx(V_star + c * q, rel=1e-9)
 
 
-def test_substeps_converge_at_first_order():
-    """Substeps: a cloth hanging from two corners, positions at t = 0.2 s against 320 substeps per
-    1/60 s; doubling the substeps from 10 to 20 to 40 divides the error by 1.5 to 2.6 each time
-    (first order in the substep, as symplectic Euler)."""
+def _hanging_plate(substeps, iterations):
+    # Hung by a plate at each corner (one stiff spring on the corner point): a fingertip's one
+    # constraint on the mean of the corner's points converges slower than first order here at
+    # one pass a substep (error ratios 1.24 and 1.66; README, the pinch).
+    sim = _hanging(resolution=8, solver__substeps=substeps, solver__iterations=iterations, pull__grip="plate")
+    sim.advance(0.2, record=False)
+    return sim.state.x.copy()
 
-    def run(sub):
-        # Hung by a plate at each corner (one stiff spring on the corner point): a fingertip's one
-        # constraint on the mean of the corner's points converges slower than first order here at
-        # one pass a substep (error ratios 1.24 and 1.66; README, the pinch).
-        sim = _hanging(resolution=8, solver__substeps=sub, pull__grip="plate")
-        sim.advance(0.2, record=False)
-        return sim.state.x.copy()
 
-    ref = run(320)
-    errors = [np.abs(run(s) - ref).max() for s in (10, 20, 40)]
+def test_substeps_of_one_pass_converge_at_first_order():
+    """Substeps of one pass: a cloth hanging from two corners, positions at t = 0.2 s against 320
+    substeps per 1/60 s; doubling the substeps from 10 to 20 to 40 divides the error by 1.5 to 2.6
+    each time (first order in the substep, as symplectic Euler)."""
+    ref = _hanging_plate(320, 1)
+    errors = [np.abs(_hanging_plate(s, 1) - ref).max() for s in (10, 20, 40)]
     ratios = [errors[0] / errors[1], errors[1] / errors[2]]
     assert all(1.5 < r < 2.6 for r in ratios), (errors, ratios)
 
 
+def test_substeps_of_the_default_passes_converge_at_least_at_first_order():
+    """The default's four passes a substep: the same hanging cloth against 1,280 substeps; doubling
+    the substeps from 20 to 40 to 80 divides the error by at least 1.8 each time (at least first
+    order: the passes also shrink their own residual, which falls faster than h; measured 3.5 and
+    3.8)."""
+    passes = DEFAULT_ITERATIONS["xpbd"]
+    ref = _hanging_plate(1280, passes)
+    errors = [np.abs(_hanging_plate(s, passes) - ref).max() for s in (20, 40, 80)]
+    ratios = [errors[0] / errors[1], errors[1] / errors[2]]
+    assert all(r > 1.8 for r in ratios), (errors, ratios)
+
+
 @pytest.mark.skipif(not _xpbd_kernels.AVAILABLE, reason="numba is not installed: only the NumPy sweep exists")
 def test_compiled_sweep_is_the_numpy_sweep():
-    """The numba kernels visit the constraints in the NumPy sweep's order: 0.3 s of a wet pull with a
-    trapped pocket ends at the same positions either way (1e-9 m: rounding only)."""
+    """The numba kernels visit the constraints in the NumPy sweep's order: 0.1 s of a wet pull with a
+    trapped pocket (1,440 substeps, the pockets relabelled mid-step as points touch and lift) ends at
+    the same positions either way (1e-9 m: rounding only; the ringing tent amplifies a 1e-15 m
+    difference to about 1e-8 m by 0.3 s)."""
     out = []
     for compiled in (True, False):
         sim = make_sim("thesis_one_pinch_400cm3", cloth__resolution=12, solver__integrator="xpbd")
         sim.solver.compiled = compiled
-        sim.advance(0.3, record=False)
+        sim.advance(0.1, record=False)
         out.append(sim.state.x.copy())
     assert np.abs(out[0] - out[1]).max() < 1e-9
 
@@ -125,12 +148,12 @@ def test_bad_knobs_name_key_value_and_range(key, value):
     assert ("[0, " in msg) or ("one of" in msg and "'xpbd'" in msg)
 
 
-def test_default_is_xpbd_one_frame_in_twenty_substeps():
-    """The defaults: solver.integrator = 'xpbd', a step of one frame (1/60 s) in 20 substeps of one pass."""
+def test_default_is_xpbd_one_frame_in_120_substeps_of_four_passes():
+    """The defaults: solver.integrator = 'xpbd', a step of one frame (1/60 s) in 120 substeps of four passes."""
     sim = make_sim(None, cloth__resolution=6)
     assert isinstance(sim.solver, SmallStepsXPBD)
     assert sim.model.dt_s == pytest.approx(1.0 / 60.0)
-    assert (sim.solver.substeps, sim.solver.iterations) == (20, 1)
+    assert (sim.solver.substeps, sim.solver.iterations) == (120, 4)
     sim.step()
-    assert sim.solver.last_iterations == 20
+    assert sim.solver.last_iterations == 480
     assert observables.is_finite(sim.state)

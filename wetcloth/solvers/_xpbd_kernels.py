@@ -4,8 +4,9 @@ The profile of the NumPy sweep (eight strided families of about 1,200 springs
 each at 50 x 50, some twenty array operations per family) is per-call overhead:
 ~160 NumPy calls per pass for ~10,000 springs of a few flops each. The same
 sweep as one compiled loop visits the springs in the same order. ``substeps``
-then runs a step's substeps whole (prediction, pressure, sweeps, grip, contact,
-the pull's reaction), so that a substep pays no NumPy call at all; it hands back
+then runs a step's substeps whole (prediction, the passes over the springs,
+bending, grip and pockets, contact, the pull's reaction), so that a substep
+pays no NumPy call at all; it hands back
 to Python only where the pockets must be relabelled (SciPy's connected
 components). Without numba installed, xpbd.py runs the same step in NumPy
 (same results up to rounding, tested).
@@ -21,6 +22,10 @@ except ImportError:  # pragma: no cover - the NumPy path is used
     numba = None
 
 AVAILABLE = numba is not None
+
+# How far into the object the pockets' pass lets suction draw a point (pocket_pass): just in, so that
+# the contact after the passes holds it (friction included) in the compiled and the NumPy path alike.
+ON_OBJECT_M = 1e-9
 
 if AVAILABLE:
     _jit = numba.njit(cache=True, fastmath=False, nogil=True)
@@ -94,6 +99,63 @@ if AVAILABLE:
         for p in range(x.shape[0]):
             for q in range(3):
                 x[p, q] += dx[p, q]
+
+    @_jit
+    def pocket_pass(x, x0, d, n, finite, contact, inv_mass, pt, lab, grad, V_ref, x_ref, K_air, boyle, q_now, P_o,
+                    p_entry, h, cs, lam_p, Vc, dx):
+        """One Gauss-Seidel pass over the sealed pockets, each a constraint on its volume (SmallStepsXPBD
+        ._pocket_pass): the multiplier lam_p = h^2 q of a pocket holding air K moves towards h^2 (K / V - P_o)
+        at its current volume by one Newton step, with Boyle's stiffness K / V^2 against the points' inertia."""
+        M = V_ref.shape[0]
+        G = pt.shape[0]
+        N = x.shape[0]
+        for a in range(M):
+            Vc[a] = V_ref[a]
+        for e in range(G):
+            p = pt[e]
+            Vc[lab[e]] += (grad[e, 0] * (x[p, 0] - x_ref[p, 0]) + grad[e, 1] * (x[p, 1] - x_ref[p, 1])
+                           + grad[e, 2] * (x[p, 2] - x_ref[p, 2]))
+        for a in range(M):
+            if boyle[a]:
+                V = max(Vc[a], 1e-15)
+                qv = K_air[a] / V - P_o
+                kq = K_air[a] / (V * V)
+                if qv < -p_entry:  # the rim's valve holds it (inf: none)
+                    qv = -p_entry
+                    kq = 0.0
+                elif qv > p_entry:
+                    qv = p_entry
+                    kq = 0.0
+                Vc[a] = -(lam_p[a] - h * h * qv) / (1.0 + h * h * kq * cs[a])
+            else:
+                Vc[a] = h * h * q_now[a] - lam_p[a]
+            lam_p[a] += Vc[a]
+        for p in range(N):
+            dx[p, 0] = 0.0
+            dx[p, 1] = 0.0
+            dx[p, 2] = 0.0
+        for e in range(G):
+            p = pt[e]
+            s = inv_mass[p] * Vc[lab[e]]
+            dx[p, 0] += s * grad[e, 0]
+            dx[p, 1] += s * grad[e, 1]
+            dx[p, 2] += s * grad[e, 2]
+        for p in range(N):
+            s0, s1, s2 = dx[p, 0], dx[p, 1], dx[p, 2]
+            if contact and finite[p]:
+                # Suction draws a point at most onto the object, a nanometre in (ON_OBJECT_M), where the
+                # contact that follows takes it whatever the rounding.
+                inward = -(s0 * n[p, 0] + s1 * n[p, 1] + s2 * n[p, 2])
+                room = max(d[p] + (x[p, 0] - x0[p, 0]) * n[p, 0] + (x[p, 1] - x0[p, 1]) * n[p, 1]
+                           + (x[p, 2] - x0[p, 2]) * n[p, 2], 0.0) + ON_OBJECT_M
+                if inward > room:
+                    r = room / inward
+                    s0 *= r
+                    s1 *= r
+                    s2 *= r
+            x[p, 0] += s0
+            x[p, 1] += s1
+            x[p, 2] += s2
 
     @_jit
     def predict(x, v, x_prev, x0, d, n, finite, mass, gravity, drag_keep, adh_t, adh_range, h, dk, f):
@@ -182,10 +244,9 @@ if AVAILABLE:
         g_den = np.zeros(g_base.shape[0])
         for e in range(gp.shape[0]):
             g_den[g_owner[e]] += g_w[e] * g_w[e] * inv_mass[gp[e]]
-        dV = np.zeros(M)
-        Vd = np.zeros(M)
         cs = np.zeros(M)
-        q = np.zeros(M)
+        lam_p = np.zeros(M)
+        Vc = np.zeros(M)
         for k in range(k_start, n_sub):
             if k > k_start:
                 # The substep's start: touching flags from the gaps along the tangent planes.
@@ -221,55 +282,15 @@ if AVAILABLE:
                 for c in range(3):
                     x[pin[e], c] = targets[e, c]
             last = k == n_sub - 1
-            # The pockets' pressure, Boyle's law implicit per pocket (SmallStepsXPBD._pressure).
+            # The pockets: each sealed pocket's multiplier starts the substep at zero (as the springs'
+            # do) and its constraint joins every pass (pocket_pass); the gradients' weight for it.
             if M > 0:
                 for a in range(M):
-                    dV[a] = 0.0
-                    Vd[a] = 0.0
                     cs[a] = 0.0
+                    lam_p[a] = 0.0
                 for e in range(G):
                     p = pt[e]
-                    a = lab[e]
-                    g0, g1, g2 = grad[e, 0], grad[e, 1], grad[e, 2]
-                    Vd[a] += g0 * (x_prev[p, 0] - x_ref[p, 0]) + g1 * (x_prev[p, 1] - x_ref[p, 1]) + g2 * (x_prev[p, 2] - x_ref[p, 2])
-                    dV[a] += g0 * (x[p, 0] - x_prev[p, 0]) + g1 * (x[p, 1] - x_prev[p, 1]) + g2 * (x[p, 2] - x_prev[p, 2])
-                    cs[a] += (g0 * g0 + g1 * g1 + g2 * g2) * inv_mass[p]
-                for a in range(M):
-                    q[a] = q_now[a]
-                    if boyle[a]:
-                        Vs = V_ref[a] + Vd[a] + dV[a]
-                        cc = h * h * cs[a]
-                        disc = np.sqrt(max((Vs - cc * P_o) ** 2 + 4.0 * cc * K_air[a], 0.0))
-                        den = Vs + cc * P_o + disc
-                        if den > 0.0:
-                            q[a] = 2.0 * (K_air[a] - P_o * Vs) / max(den, 1e-300)
-                        q[a] = min(max(q[a], -p_entry), p_entry)  # the rim's valve (inf: none)
-                for p in range(N):
-                    f_air[p, 0] = 0.0
-                    f_air[p, 1] = 0.0
-                    f_air[p, 2] = 0.0
-                for e in range(G):
-                    p = pt[e]
-                    qa = q[lab[e]]
-                    f_air[p, 0] += qa * grad[e, 0]
-                    f_air[p, 1] += qa * grad[e, 1]
-                    f_air[p, 2] += qa * grad[e, 2]
-                for p in range(N):
-                    s0 = h * h * inv_mass[p] * f_air[p, 0]
-                    s1 = h * h * inv_mass[p] * f_air[p, 1]
-                    s2 = h * h * inv_mass[p] * f_air[p, 2]
-                    if contact and finite[p]:
-                        # Suction draws a point at most onto the object within a substep.
-                        inward = -(s0 * n[p, 0] + s1 * n[p, 1] + s2 * n[p, 2])
-                        room = max(dk[p], 0.0)
-                        if inward > room:
-                            r = room / inward
-                            s0 *= r
-                            s1 *= r
-                            s2 *= r
-                    x[p, 0] += s0
-                    x[p, 1] += s1
-                    x[p, 2] += s2
+                    cs[lab[e]] += (grad[e, 0] ** 2 + grad[e, 1] ** 2 + grad[e, 2] ** 2) * inv_mass[p]
             # Constraints; the last substep also collects their forces on the pinned points.
             if last and pin.shape[0] > 0:
                 for p in range(N):
@@ -306,6 +327,20 @@ if AVAILABLE:
                         p = gp[e]
                         for c in range(3):
                             x[p, c] += (inv_mass[p] * g_w[e]) * g_sum[g_owner[e], c]
+                if M > 0:
+                    pocket_pass(x, x0, d, n, finite, contact, inv_mass, pt, lab, grad, V_ref, x_ref, K_air, boyle,
+                                q_now, P_o, p_entry, h, cs, lam_p, Vc, f_air)
+            if M > 0:  # the pressure force the passes applied, for the pull's reaction
+                for p in range(N):
+                    f_air[p, 0] = 0.0
+                    f_air[p, 1] = 0.0
+                    f_air[p, 2] = 0.0
+                for e in range(G):
+                    p = pt[e]
+                    qa = lam_p[lab[e]] / (h * h)
+                    f_air[p, 0] += qa * grad[e, 0]
+                    f_air[p, 1] += qa * grad[e, 1]
+                    f_air[p, 2] += qa * grad[e, 2]
             hits = contact_friction(x, x_prev, v, cand, c_d, c_n, c_x0, mass, clamp, mu_s, mu_k, h)
             if hits > counters[0]:
                 counters[0] = hits

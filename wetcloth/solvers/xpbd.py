@@ -1,4 +1,4 @@
-"""Small-steps XPBD: a frame in substeps of one Gauss-Seidel pass over the constraints (Macklin et al. 2016, 2019).
+"""Small-steps XPBD: a frame in substeps of a few Gauss-Seidel passes over the constraints (Macklin et al. 2016, 2019).
 
 Each substep of h = dt / substeps predicts the positions from the explicit
 forces, then projects them onto the constraints, each along its own current
@@ -21,14 +21,17 @@ What each effect becomes:
   :func:`wetcloth.cloth.bending_matrix` with compliance h_s^2 / B, projected
   together (Jacobi, with a denominator that keeps it stable when stiff).
 * drag: implicit per point; gravity and adhesion (bounded) explicit.
-* pockets: the pressure is implicit per sealed pocket. After the prediction,
-  the pocket's volume V* follows from its gradient g = dV/dx; the pressure
-  force q g (q = P - P_o) moves the points by h^2 q g / m, which changes the
-  volume by c q with c = h^2 sum |g|^2 / m; Boyle, q + P_o = K / (V* + c q),
-  is a quadratic in q solved exactly. That is Boyle's stiffness (K / V^2) g g^T
-  treated implicitly, for the cost of a few sums per pocket; an open pocket,
-  one on its volume floor, or one held at the entry pressure pushes with its
-  current pressure.
+* pockets: each sealed pocket is one more constraint in every pass, on its
+  volume V (its gradient g = dV/dx, linearised from the last relabelling):
+  its multiplier lam = h^2 q (q = P - P_o) takes a Newton step towards Boyle's
+  h^2 (K / V - P_o) at the volume the pass has reached, against the points'
+  inertia, and the points move by g dlam / m. Iterated alone the passes solve
+  Boyle's law implicitly, (q + P_o) (V* + c q) = K with c = h^2 sum |g|^2 / m
+  (tested); interleaved with the springs they balance the suction against the
+  cloth's tension within the substep, as backward Euler does. The rim's valve
+  (the entry pressure) bounds q; an open pocket, or one on its volume floor,
+  pushes with its current pressure; suction draws a point at most onto the
+  object.
 * pinches and the held edge: kinematic (zero inverse mass); the fingertip's
   grip: one zero-length constraint of compliance 1/k per grip group, on its weighted mean position.
 * contact: points are projected out of the object along the tangent plane at
@@ -47,14 +50,17 @@ the NumPy path below being its reference; the loop hands back for the pockets'
 update (AirPockets.update, itself compiled in forces/_pocket_kernels.py) at each
 step's start and wherever a point touches or lifts.
 
-Its limit (measured, README): the suction of a sealed pocket accelerates a light
-cloth at thousands of g (5 kPa on 0.13 kg/m^2 moves a point 2.7 cm in a substep of
-1/1200 s, whatever the grid), and one Gauss-Seidel pass carries a correction only a
-spring or two from the fingertip, so at its default the tent's pull is well below
-the implicit integrator's. Solving each pocket's Boyle law against the points'
-inertia alone (below) biases its suction low, which keeps the tent sealed and about
-the right size; carrying the full pressure from one substep to the next removed
-the bias but let the tent narrow to a spike and vent at 30 x 30 (tried, reverted).
+Its cost (measured, README): the suction of a sealed pocket accelerates a light cloth
+at thousands of g (5 kPa on 0.13 kg/m^2 would move a point 2.7 cm in a substep of
+1/1200 s, whatever the grid), and a pass carries a correction only a spring or two,
+so the tent needs small substeps: at the default of 240 substeps of 2 passes a frame
+(h = 1/14400 s) the default scene converges with the step at resolution 30 (within
+4.5% from 1/60 to 1/240 s, a pull 9% below implicit Euler's: the hold rings a
+little, and the ringing lets air in at the cap). At 20 substeps of one pass (the
+default until 17 December 2026) the pressure was one implicit step against inertia
+before the springs' pass, which biased its suction low: the tent's pull was a tenth
+of implicit's. With the pockets in the passes, that substep narrows the tent to a
+spike (25.6 cm^2 lifted, 684 N at 1.5 s).
 """
 
 from __future__ import annotations
@@ -70,7 +76,7 @@ from .base import Solver
 # The pockets are relabelled and measured (AirPockets.update) at the start of each step and whenever a
 # point touches or lifts; in between their volumes follow their gradients (exact over a plane while
 # the projected areas hold), which is all Boyle's law needs, and the rim's valve (the entry pressure)
-# bounds the pressure each substep as the update does.
+# bounds the pressure in each pass as the update does.
 
 
 class _Family:
@@ -205,27 +211,34 @@ class SmallStepsXPBD(Solver):
         x += dx
 
     # -- pockets ----------------------------------------------------------------------------
-    def _pressure(self, state, air, x_pred: np.ndarray, x: np.ndarray, h: float, V: np.ndarray) -> np.ndarray:
-        """q = P - P_o per pocket at the substep's end, Boyle's law solved implicitly (see module doc);
-        ``V`` the pockets' volumes at ``x``."""
-        P_o = self.model.atmospheric_pressure_pa
+    def _pocket_pass(self, state, air, x, x0, d, n, finite, h, cs, lam_p, x_ref, V_ref, boyle, q_now) -> None:
+        """One Gauss-Seidel pass over the pockets, each a constraint on its volume V (module doc): a
+        sealed pocket's multiplier lam = h^2 q takes one Newton step towards h^2 (K / V - P_o), Boyle's
+        law at its volume now (V = V_ref + g . (x - x_ref), the gradient's linearisation since the last
+        update), against the points' inertia (``cs`` = sum |g|^2 / m); the rim's valve bounds q. Any
+        other pocket (open, on its floor) pushes with its pressure ``q_now``. The points move by
+        g dlam / m, a point drawn towards the object at most onto it (a nanometre in, for the contact)."""
         pt, lab, g = air.grad_point, air.grad_label, air.grad
-        M = len(state.pocket_pressure_pa)
-        q = np.asarray(state.pocket_pressure_pa, float) - P_o
-        if M == 0 or not len(pt):
-            return q
-        inv = self.inv_mass[pt]
-        dV = np.bincount(lab, weights=(g * (x_pred[pt] - x[pt])).sum(axis=1), minlength=M)
-        c = h * h * np.bincount(lab, weights=(g * g).sum(axis=1) * inv, minlength=M)
+        M = len(V_ref)
+        P_o, p_entry = self.model.atmospheric_pressure_pa, self.model.entry_pressure_pa
+        V = np.maximum(V_ref + np.bincount(lab, weights=(g * (x[pt] - x_ref[pt])).sum(axis=1), minlength=M), 1e-15)
         K = np.asarray(state.pocket_air_pa_m3, float)
-        boyle = (air.stiffness > 0) & np.asarray(state.pocket_sealed)
-        Vs = V + dV
-        # c q^2 + (V* + c P_o) q + (P_o V* - K) = 0, the root with V* + c q > 0, written without cancellation.
-        disc = np.sqrt(np.maximum((Vs - c * P_o) ** 2 + 4.0 * c * K, 0.0))
-        q_imp = 2.0 * (K - P_o * Vs) / np.maximum(Vs + c * P_o + disc, 1e-300)
-        q = np.where(boyle & (Vs + c * P_o + disc > 0), q_imp, q)
-        p_entry = self.model.entry_pressure_pa  # the rim's capillary valve, as AirPockets.update applies it
-        return np.where(boyle, np.clip(q, -p_entry, p_entry), q) if np.isfinite(p_entry) else q
+        q = K / V - P_o
+        k = np.where(np.abs(q) > p_entry, 0.0, K / V**2)  # held at the valve: no stiffness
+        q = np.clip(q, -p_entry, p_entry)
+        dl = np.where(boyle, -(lam_p - h * h * q) / (1.0 + h * h * k * cs), h * h * q_now - lam_p)
+        lam_p += dl
+        w = self.inv_mass[pt] * dl[lab]
+        dx = np.zeros_like(x)
+        for comp in range(3):
+            dx[:, comp] = np.bincount(pt, weights=w * g[:, comp], minlength=len(x))
+        if self.contact:  # the sums in the compiled kernel's order (kernels.pocket_pass)
+            inward = -(dx[:, 0] * n[:, 0] + dx[:, 1] * n[:, 1] + dx[:, 2] * n[:, 2])
+            t = (x - x0) * n
+            room = np.maximum(np.where(finite, d + t[:, 0] + t[:, 1] + t[:, 2], np.inf), 0.0) + kernels.ON_OBJECT_M
+            over = finite & (inward > room)
+            dx[over] *= (room[over] / inward[over])[:, None]
+        x += dx
 
     # -- the step -----------------------------------------------------------------------------
     def _step(self, state, control, dt: float) -> None:
@@ -253,33 +266,20 @@ class SmallStepsXPBD(Solver):
             changed = bool(self.contact and k > 0 and update_touching(state.touching, dk, m.touch_gap_m, m.lift_gap_m))
             self._air_age += h
             x[pin] = targets
-            # Pockets: labels and air carried over at the substep's start, then the pressure
-            # with Boyle's law implicit per pocket.
-            f_air = None
+            # Pockets: labels and air carried over at the substep's start; each sealed pocket's
+            # multiplier starts at zero and its constraint joins every pass (_pocket_pass).
             if air is not None:
-                pt, lab, g = air.grad_point, air.grad_label, air.grad
                 if k == 0 or changed:
                     # Relabel and carry the air over (its leak over the time since the last update).
                     air.update(state, x_prev, dk, n, self._air_age)
                     self._air_age = 0.0
                     pt, lab, g = air.grad_point, air.grad_label, air.grad
+                    M = len(state.pocket_pressure_pa)
                     V_ref, x_ref = np.asarray(state.pocket_volume_m3, float).copy(), x_prev.copy()
-                    V = V_ref
-                else:  # same pockets: their volumes follow the gradient from the last update
-                    V = V_ref + np.bincount(lab, weights=(g * (x_prev[pt] - x_ref[pt])).sum(axis=1), minlength=len(V_ref))
-                q = self._pressure(state, air, x, x_prev, h, V)
-                f_air = np.zeros_like(x)
-                for comp in range(3):
-                    f_air[:, comp] = np.bincount(pt, weights=q[lab] * g[:, comp], minlength=N)
-                step = (h * h) * self.inv_mass[:, None] * f_air
-                if self.contact:
-                    # Suction draws a point at most onto the object within a substep (the contact would
-                    # stop it there): an explicit pull of up to P_o on a cell may not carry it through.
-                    inward = -np.einsum("ij,ij->i", step, n)
-                    over = finite & (inward > np.maximum(dk, 0.0))
-                    if over.any():
-                        step[over] *= (np.maximum(dk[over], 0.0) / inward[over])[:, None]
-                x += step
+                    boyle = (air.stiffness > 0) & np.asarray(state.pocket_sealed)
+                    q_now = np.asarray(state.pocket_pressure_pa, float) - m.atmospheric_pressure_pa
+                    cs = np.bincount(lab, weights=(g * g).sum(axis=1) * self.inv_mass[pt], minlength=M)
+                lam_p = np.zeros(M)
             # Constraints (the last substep also collects their forces on the pinched points).
             fc = np.zeros_like(x) if (len(pin) and k == n_sub - 1) else None
             self.lam_flat[:] = 0.0
@@ -299,6 +299,13 @@ class SmallStepsXPBD(Solver):
                     dl = -(C + alpha * lam_grip) / (den[:, None] + alpha)
                     lam_grip += dl
                     x[gp] += (self.inv_mass[gp] * gw)[:, None] * dl[own]  # the groups are disjoint
+                if air is not None and M:
+                    self._pocket_pass(state, air, x, x0, d, n, finite, h, cs, lam_p, x_ref, V_ref, boyle, q_now)
+            f_air = None
+            if air is not None and M:  # the pressure force the passes applied, for the pull's reaction
+                f_air = np.zeros_like(x)
+                for comp in range(3):
+                    f_air[:, comp] = np.bincount(pt, weights=(lam_p / (h * h))[lab] * g[:, comp], minlength=N)
             # Contact, friction, velocities.
             hits = self._contact(x, x_prev, v, cand, c_d, c_n, c_x0, clamp, h)
             self.last_contacts = max(self.last_contacts, hits)
