@@ -36,20 +36,20 @@ MAX_LAG_S = 0.1  # behind real time by more than this: run in slow motion rather
 # The resolutions offered; the app starts at DEFAULT_RESOLUTION unless the scene
 # or --set cloth.resolution says otherwise (measured, see README "App").
 RESOLUTIONS = (10, 12, 16, 20, 25, 30, 40, 50)
-# The default scene's own resolution: since xpbd's substeps run in one compiled loop it holds
-# real time there with room to spare (0.23 s per simulated s headless), and in headless Chromium
-# the app sends 28.5 mesh frames/s at 1.00x real time with a 118 ms slider-to-readout latency,
-# as at 20 (README, "App"). Before, 20 was the largest that held real time.
+# The default scene's own resolution, so that the app shows what a headless run of the scene
+# gives. Since xpbd's default became converged (120 substeps of 4 passes, 17 December 2026) it
+# runs there at 0.2x real time (4.7 wall s per simulated s headless; in headless Chromium 11.7
+# mesh frames/s, a 188 ms slider-to-readout latency); resolution 12 holds real time (README, "App").
 DEFAULT_RESOLUTION = 30
 # Wall seconds per simulated second of the default scene, per integrator and resolution,
-# measured with `python -m wetcloth_app.measure_cost` on the 2-core development machine
-# (mean of two runs, 01:34 and 01:43 UTC, the machine shared with other work at a load of
-# 4 to 12; xpbd again at 05:12 UTC, one core free, after its substeps went into one compiled
-# loop): shown beside the resolution choice.
+# measured with `python -m wetcloth_app.measure_cost` on the 2-core development machine:
+# shown beside the resolution choice. xpbd at its default of 120 substeps of 4 passes (mean of
+# two runs, 0.3 s, 18:48 UTC on 17 December, the machine quiet); the others as noted.
 MEASURED_COST_S_PER_S: dict[str, dict[int, float]] = {
-    "xpbd": {10: 0.09, 12: 0.07, 16: 0.14, 20: 0.13, 25: 0.17, 30: 0.23, 40: 0.38, 50: 0.53},
+    "xpbd": {10: 0.52, 12: 0.75, 16: 1.39, 20: 2.18, 25: 3.20, 30: 4.70, 40: 8.16, 50: 12.88},
     # projective at its default of 80 substeps of 4 passes (one run, 0.3 s, 17 December, the machine shared)
     "projective": {10: 21.8, 12: 21.6, 16: 22.9, 20: 24.7, 25: 36.3, 30: 53.2, 40: 68.9, 50: 149.0},
+    # implicit and symplectic: mean of two runs, 01:34 and 01:43 UTC, the machine shared (load 4 to 12)
     "implicit": {10: 5.4, 12: 4.7, 16: 9.5, 20: 17.1},
     "symplectic": {10: 24.9, 12: 31.5, 16: 50.7, 20: 72.0},
 }

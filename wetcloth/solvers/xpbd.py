@@ -53,10 +53,10 @@ step's start and wherever a point touches or lifts.
 Its cost (measured, README): the suction of a sealed pocket accelerates a light cloth
 at thousands of g (5 kPa on 0.13 kg/m^2 would move a point 2.7 cm in a substep of
 1/1200 s, whatever the grid), and a pass carries a correction only a spring or two,
-so the tent needs small substeps: at the default of 240 substeps of 2 passes a frame
-(h = 1/14400 s) the default scene converges with the step at resolution 30 (within
-4.5% from 1/60 to 1/240 s, a pull 9% below implicit Euler's: the hold rings a
-little, and the ringing lets air in at the cap). At 20 substeps of one pass (the
+so the tent needs small substeps: at the default of 120 substeps of 4 passes a frame
+(h = 1/7200 s) the default scene converges with the step at resolution 30 after the
+hold (within 3.9% from 1/60 to 1/240 s, a pull 7 to 11% below implicit Euler's: the
+hold rings a little, and the ringing lets air in at the cap). At 20 substeps of one pass (the
 default until 17 December 2026) the pressure was one implicit step against inertia
 before the springs' pass, which biased its suction low: the tent's pull was a tenth
 of implicit's. With the pockets in the passes, that substep narrows the tent to a
