@@ -287,12 +287,13 @@ _NOT_YET = {
                   "of 153.7 / 157.7 / 156.1 cm3 and pulls of 53.33 / 45.22 / 42.76 N at 1.5 s (one sealed pocket "
                   "each; implicit 156.9 cm2, 151.0 cm3, 54.93 N). At the smaller steps the hold rings (fastest "
                   "point 0.9 and 1.3 m/s) and air ratchets in at the cap, as with symplectic Euler on this grid",
-    "xpbd": "issue 6, open: on the coarse grid (at the default resolution 30 it agrees within 5% at 1.5 s, "
-            "test_default_scene_converges_with_the_step_at_resolution_30): at resolution 12, 120 substeps of "
-            "4 passes at 1/60, 1/120 and 1/240 s give lifted areas of 177.9 / 186.1 / 190.4 cm2, gaps of "
-            "150.2 / 148.1 / 153.1 cm3 and pulls of 40.41 / 39.76 / 35.67 N at 1.5 s (one sealed pocket each; "
-            "implicit 156.9 cm2, 151.0 cm3, 54.93 N). The hold rings and air ratchets in at the cap, as with "
-            "symplectic Euler on this grid",
+    "xpbd": "issue 6, open: on the coarse grid (at the default resolution 30 it agrees within 5%, "
+            "test_xpbd_converges_with_the_step_at_resolution_30_over_frames): at resolution 12, 120 substeps "
+            "of 4 passes at 1/60, 1/120 and 1/240 s give lifted areas of 176.9 / 163.7 / 174.0 cm2, gaps of "
+            "145.7 / 140.9 / 145.1 cm3 and pulls of 41.33 / 43.57 / 43.29 N at 1.5 s (one sealed pocket each; "
+            "implicit 156.9 cm2, 151.0 cm3, 54.93 N; averaged over the hold's last 0.1 s they miss too, 5.0 "
+            "and 7.2% in area and pull). The hold rings and air ratchets in at the cap, as with symplectic "
+            "Euler on this grid",
 }
 
 
@@ -331,31 +332,55 @@ def test_symplectic_report_interval_at_resolution_12():
 END_OF_PULL_AND_HOLD = (1.0, 1.5)
 
 
-_XPBD_END_OF_PULL = (
-    "issue 6, open: xpbd at the default resolution 30, 120 substeps of 4 passes at 1/60, 1/120 and 1/240 s, "
-    "at the end of the pull (1.0 s): lifted areas of 109.45 / 115.12 / 110.13 cm2 (5.2% apart; gaps "
-    "98.7 / 100.6 / 100.0 cm3 and pulls 37.77 / 37.34 / 37.70 N agree within 2%). Its rim rings: over the "
-    "hold the lifted area moves within a band of 3 to 4% (110.7 to 114.2 cm2 at 1/60 s, 111.4 to 115.5 at "
-    "1/240 s), so a snapshot of it passes or misses 5% by the phase of the ringing")
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("integrator,instants", [
-    ("implicit", END_OF_PULL_AND_HOLD), ("symplectic", END_OF_PULL_AND_HOLD), ("projective", END_OF_PULL_AND_HOLD),
-    ("xpbd", END_OF_PULL_AND_HOLD[1:]),
-    pytest.param("xpbd", END_OF_PULL_AND_HOLD[:1], marks=pytest.mark.xfail(strict=True, reason=_XPBD_END_OF_PULL))],
-    ids=["implicit", "symplectic", "projective", "xpbd-after-the-hold", "xpbd-end-of-pull"])
-def test_default_scene_converges_with_the_step_at_resolution_30(integrator, instants):
+@pytest.mark.parametrize("integrator", ["implicit", "symplectic", "projective"])
+def test_default_scene_converges_with_the_step_at_resolution_30(integrator):
     """Step convergence at the default resolution 30, at the end of the pull (1.0 s) and after the
     hold (1.5 s, the issue's instant): see :func:`_check_step_convergence`. Implicit Euler at 1, 0.5
     and 0.25 ms; symplectic Euler reporting every 1/600, 1/1200 and 1/2400 s (its substep is the
     stable one, about 1/4200 s here, so the report interval moves it a little; halving it outright,
     measured outside the suite, moves the answer at 1.5 s by 3.8 / 0.1 / 0.3%); projective dynamics
-    at 1/60, 1/120 and 1/240 s of 80 substeps of 4 passes; xpbd at the same steps of 120 substeps of
-    4 passes (after the hold; at the end of the pull its lifted area misses, strict xfail). 2.5, 8, 6
-    and 1 minutes."""
-    runs = [_summaries(30, integrator, f, instants=instants) for f in (1.0, 0.5, 0.25)]
-    for k in range(len(instants)):
+    at 1/60, 1/120 and 1/240 s of 80 substeps of 4 passes. 2.5, 8 and 6 minutes. xpbd's test is the
+    next one."""
+    runs = [_summaries(30, integrator, f, instants=END_OF_PULL_AND_HOLD) for f in (1.0, 0.5, 0.25)]
+    for k in range(len(END_OF_PULL_AND_HOLD)):
+        _agree([r[k] for r in runs], 0.05)
+
+
+def _frame_means(resolution, integrator, dt_fraction, instants, window_s=0.1):
+    """The summary's lifted area, gap volume and pull force averaged over the frames (1/60 s) of the
+    ``window_s`` before each instant, and its sealed pockets at the instant."""
+    from wetcloth.model import DEFAULT_DT_S
+
+    sim = make_sim("one_pinch", cloth__resolution=resolution, solver__integrator=integrator,
+                   solver__dt_s=DEFAULT_DT_S[integrator] * dt_fraction)
+    out = []
+    for t in instants:
+        sim.advance(t - window_s - sim.state.t_s, record=False)
+        rows = sim.advance(window_s)
+        assert sim.finite and len(rows) == round(window_s * 60)
+        mean = {k: float(np.mean([r[k] for r in rows])) for k in ("lifted_area_cm2", "gap_volume_cm3", "pull_force_n")}
+        out.append(mean | {"sealed_pockets": rows[-1]["sealed_pockets"]})
+    return out
+
+
+@pytest.mark.slow
+def test_xpbd_converges_with_the_step_at_resolution_30_over_frames():
+    """xpbd at 1/60, 1/120 and 1/240 s of 120 substeps of 4 passes: the default scene's lifted area,
+    gap volume and pull force agree within 5% at the end of the pull and after the hold, each
+    averaged over the six frames (0.1 s) before the instant, and every run stays sealed.
+
+    Over frames, not at the instant itself: xpbd's hold rings (its lifted area moves within a band
+    of 3 to 4% over the hold), and its snapshot passes or misses 5% by the ringing's phase. Measured
+    on two versions of the code that differ only in rounding (the order of one product), the
+    snapshot at 1.0 s gave lifted areas of 109.45 / 115.12 / 110.13 cm2 (5.2% apart) and then met
+    5%; at 1.5 s it met 5% in both (112.49 / 113.15 / 114.42 cm2 in the first). The means give
+    101.8 / 102.2 / 102.4 cm2, 91.3 / 91.9 / 92.1 cm3 and 36.63 / 36.72 / 36.70 N over 0.9 to 1.0 s,
+    112.0 / 112.6 / 114.6 cm2, 100.7 / 101.7 / 103.0 cm3 and 36.32 / 35.74 / 34.71 N over 1.4 to
+    1.5 s (the pull falls over the hold as the ringing lets air in at the cap, more at the smaller
+    steps). About a minute."""
+    runs = [_frame_means(30, "xpbd", f, END_OF_PULL_AND_HOLD) for f in (1.0, 0.5, 0.25)]
+    for k in range(len(END_OF_PULL_AND_HOLD)):
         _agree([r[k] for r in runs], 0.05)
 
 

@@ -30,12 +30,12 @@ INF = math.inf
 DEFAULT_DT_S = {"symplectic": 1.0 / 600.0, "implicit": 1.0 / 1000.0, "projective": 1.0 / 60.0, "xpbd": 1.0 / 60.0}
 # Substeps per step and passes per substep (projective, xpbd), chosen from the settings measured
 # on the default scene at resolution 30 against the slow step test.
-# xpbd, 120 x 4: after the hold within 3.9% across steps (its lifted area at the end of the pull
-# 5.2%, by the phase of a ringing rim), its pull 7 to 11% below implicit Euler's; 1.5 s of it in
-# 8 s. Of the settings of that cost it rang least (240 x 2, 80 x 6). 160 x 2, two thirds of the
-# cost, also met the 5% after the hold but its lifted area at the end of the pull was 6.3% apart;
-# 80 x 4 missed after the hold (7%); 40 x 8 and 60 x 8 vented at 1/60 s; at the old 20 x 1 the
-# pull was a tenth of implicit's.
+# xpbd, 120 x 4: within 2.3% across steps at the end of the pull and 4.6% after the hold (a
+# snapshot of its ringing rim; averaged over 0.1 s, 0.9 and 4.6%), its pull 6 to 12% below
+# implicit Euler's; 1.5 s of it in 9 s. Of the settings of that cost it rang least (240 x 2,
+# 80 x 6). 160 x 2, two thirds of the cost, also met 5% after the hold but its lifted area at the
+# end of the pull was 6.3% apart; 80 x 4 missed after the hold (7%); 40 x 8 and 60 x 8 vented at
+# 1/60 s; at the old 20 x 1 the pull was a tenth of implicit's.
 # Projective dynamics, 80 x 4, the cheapest measured that converges: within 2.9% across steps,
 # and within 1.3% of implicit Euler at the end of the pull and the hold; 1.5 s of it in 54 s
 # against implicit's 78 s. At 10 x 1 the tent vented at every step, at 40 x 4 its gap at the end

@@ -101,6 +101,21 @@ if AVAILABLE:
                 x[p, q] += dx[p, q]
 
     @_jit
+    def gather_pockets(out, pt, lab, grad, w):
+        """out[p] = the sum over point p's (point, pocket) pairs of w[pocket] g: the pockets' pull on
+        each point for a weight per pocket."""
+        for p in range(out.shape[0]):
+            out[p, 0] = 0.0
+            out[p, 1] = 0.0
+            out[p, 2] = 0.0
+        for e in range(pt.shape[0]):
+            p = pt[e]
+            wa = w[lab[e]]
+            out[p, 0] += wa * grad[e, 0]
+            out[p, 1] += wa * grad[e, 1]
+            out[p, 2] += wa * grad[e, 2]
+
+    @_jit
     def pocket_pass(x, x0, d, n, finite, contact, inv_mass, pt, lab, grad, V_ref, x_ref, K_air, boyle, q_now, P_o,
                     p_entry, h, cs, lam_p, Vc, dx):
         """One Gauss-Seidel pass over the sealed pockets, each a constraint on its volume (SmallStepsXPBD
@@ -130,18 +145,9 @@ if AVAILABLE:
             else:
                 Vc[a] = h * h * q_now[a] - lam_p[a]
             lam_p[a] += Vc[a]
+        gather_pockets(dx, pt, lab, grad, Vc)
         for p in range(N):
-            dx[p, 0] = 0.0
-            dx[p, 1] = 0.0
-            dx[p, 2] = 0.0
-        for e in range(G):
-            p = pt[e]
-            s = inv_mass[p] * Vc[lab[e]]
-            dx[p, 0] += s * grad[e, 0]
-            dx[p, 1] += s * grad[e, 1]
-            dx[p, 2] += s * grad[e, 2]
-        for p in range(N):
-            s0, s1, s2 = dx[p, 0], dx[p, 1], dx[p, 2]
+            s0, s1, s2 = inv_mass[p] * dx[p, 0], inv_mass[p] * dx[p, 1], inv_mass[p] * dx[p, 2]
             if contact and finite[p]:
                 # Suction draws a point at most onto the object, a nanometre in (ON_OBJECT_M), where the
                 # contact that follows takes it whatever the rounding.
@@ -331,16 +337,9 @@ if AVAILABLE:
                     pocket_pass(x, x0, d, n, finite, contact, inv_mass, pt, lab, grad, V_ref, x_ref, K_air, boyle,
                                 q_now, P_o, p_entry, h, cs, lam_p, Vc, f_air)
             if M > 0:  # the pressure force the passes applied, for the pull's reaction
-                for p in range(N):
-                    f_air[p, 0] = 0.0
-                    f_air[p, 1] = 0.0
-                    f_air[p, 2] = 0.0
-                for e in range(G):
-                    p = pt[e]
-                    qa = lam_p[lab[e]] / (h * h)
-                    f_air[p, 0] += qa * grad[e, 0]
-                    f_air[p, 1] += qa * grad[e, 1]
-                    f_air[p, 2] += qa * grad[e, 2]
+                for a in range(M):
+                    Vc[a] = lam_p[a] / (h * h)
+                gather_pockets(f_air, pt, lab, grad, Vc)
             hits = contact_friction(x, x_prev, v, cand, c_d, c_n, c_x0, mass, clamp, mu_s, mu_k, h)
             if hits > counters[0]:
                 counters[0] = hits

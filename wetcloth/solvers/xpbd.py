@@ -54,12 +54,12 @@ Its cost (measured, README): the suction of a sealed pocket accelerates a light 
 at thousands of g (5 kPa on 0.13 kg/m^2 would move a point 2.7 cm in a substep of
 1/1200 s, whatever the grid), and a pass carries a correction only a spring or two,
 so the tent needs small substeps: at the default of 120 substeps of 4 passes a frame
-(h = 1/7200 s) the default scene converges with the step at resolution 30 after the
-hold (within 3.9% from 1/60 to 1/240 s, a pull 7 to 11% below implicit Euler's: the
-hold rings a little, and the ringing lets air in at the cap). At 20 substeps of one pass (the
-default until 17 December 2026) the pressure was one implicit step against inertia
-before the springs' pass, which biased its suction low: the tent's pull was a tenth
-of implicit's. With the pockets in the passes, that substep narrows the tent to a
+(h = 1/7200 s) the default scene converges with the step at resolution 30 through the
+hold (within 4.6% from 1/60 to 1/240 s, a pull 6 to 12% below implicit Euler's: the
+hold rings a little, and the ringing lets air in at the cap). At 20 substeps of one
+pass (the default until 17 December 2026) the pressure was one implicit step against
+inertia before the springs' pass, which biased its suction low: the tent's pull was a
+tenth of implicit's. With the pockets in the passes, that substep narrows the tent to a
 spike (25.6 cm^2 lifted, 684 N at 1.5 s).
 """
 
@@ -211,6 +211,14 @@ class SmallStepsXPBD(Solver):
         x += dx
 
     # -- pockets ----------------------------------------------------------------------------
+    @staticmethod
+    def _gather_pockets(pt, lab, g, w, N) -> np.ndarray:
+        """(N, 3): the sum over each point's (point, pocket) pairs of w[pocket] g."""
+        out = np.zeros((N, 3))
+        for comp in range(3):
+            out[:, comp] = np.bincount(pt, weights=w[lab] * g[:, comp], minlength=N)
+        return out
+
     def _pocket_pass(self, state, air, x, x0, d, n, finite, h, cs, lam_p, x_ref, V_ref, boyle, q_now) -> None:
         """One Gauss-Seidel pass over the pockets, each a constraint on its volume V (module doc): a
         sealed pocket's multiplier lam = h^2 q takes one Newton step towards h^2 (K / V - P_o), Boyle's
@@ -228,10 +236,7 @@ class SmallStepsXPBD(Solver):
         q = np.clip(q, -p_entry, p_entry)
         dl = np.where(boyle, -(lam_p - h * h * q) / (1.0 + h * h * k * cs), h * h * q_now - lam_p)
         lam_p += dl
-        w = self.inv_mass[pt] * dl[lab]
-        dx = np.zeros_like(x)
-        for comp in range(3):
-            dx[:, comp] = np.bincount(pt, weights=w * g[:, comp], minlength=len(x))
+        dx = self.inv_mass[:, None] * self._gather_pockets(pt, lab, g, dl, len(x))
         if self.contact:  # the sums in the compiled kernel's order (kernels.pocket_pass)
             inward = -(dx[:, 0] * n[:, 0] + dx[:, 1] * n[:, 1] + dx[:, 2] * n[:, 2])
             t = (x - x0) * n
@@ -303,9 +308,7 @@ class SmallStepsXPBD(Solver):
                     self._pocket_pass(state, air, x, x0, d, n, finite, h, cs, lam_p, x_ref, V_ref, boyle, q_now)
             f_air = None
             if air is not None and M:  # the pressure force the passes applied, for the pull's reaction
-                f_air = np.zeros_like(x)
-                for comp in range(3):
-                    f_air[:, comp] = np.bincount(pt, weights=(lam_p / (h * h))[lab] * g[:, comp], minlength=N)
+                f_air = self._gather_pockets(pt, lab, g, lam_p / (h * h), N)
             # Contact, friction, velocities.
             hits = self._contact(x, x_prev, v, cand, c_d, c_n, c_x0, clamp, h)
             self.last_contacts = max(self.last_contacts, hits)
