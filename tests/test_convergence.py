@@ -347,12 +347,12 @@ def test_default_scene_converges_with_the_step_at_resolution_30(integrator):
         _agree([r[k] for r in runs], 0.05)
 
 
-def _frame_means(resolution, integrator, dt_fraction, instants, window_s=0.1):
+def _frame_means(resolution, integrator, dt_fraction, instants, window_s=0.1, scene="one_pinch"):
     """The summary's lifted area, gap volume and pull force averaged over the frames (1/60 s) of the
     ``window_s`` before each instant, and its sealed pockets at the instant."""
     from wetcloth.model import DEFAULT_DT_S
 
-    sim = make_sim("one_pinch", cloth__resolution=resolution, solver__integrator=integrator,
+    sim = make_sim(scene, cloth__resolution=resolution, solver__integrator=integrator,
                    solver__dt_s=DEFAULT_DT_S[integrator] * dt_fraction)
     out = []
     for t in instants:
@@ -401,6 +401,18 @@ def test_grid_convergence_20_to_50(scene):
     """Resolutions 20, 30, 40, 50 with implicit Euler at 1 ms, at the end of the pull (1.0 s) and
     after the hold (1.5 s): see :func:`_check_grid_convergence`."""
     runs = [_summaries(n, "implicit", scene=scene, instants=END_OF_PULL_AND_HOLD) for n in (20, 30, 40, 50)]
+    for k in range(len(END_OF_PULL_AND_HOLD)):
+        _check_grid_convergence([r[k] for r in runs])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene", ["one_pinch", "thesis_one_pinch_400cm3"])
+def test_xpbd_grid_convergence_20_to_50_over_frames(scene):
+    """The same with xpbd at its default (120 substeps of 4 passes), each quantity averaged over
+    the six frames before the instant (its hold rings: see the step test over frames). At 20 x 20
+    the 400 cm3 dome vents once at 0.18 s (its rim a cell from the free edge) and seals again at
+    0.20 s with three quarters of its air, so that grid is far off; from 30 on it holds its air."""
+    runs = [_frame_means(n, "xpbd", 1.0, END_OF_PULL_AND_HOLD, scene=scene) for n in (20, 30, 40, 50)]
     for k in range(len(END_OF_PULL_AND_HOLD)):
         _check_grid_convergence([r[k] for r in runs])
 
