@@ -240,12 +240,17 @@ def test_air_is_conserved_through_merges_splits_and_vents():
 
 # -- the step and the grid -----------------------------------------------------------------------------
 
-def _summaries(resolution, integrator, dt_fraction=1.0, scene="one_pinch", instants=(1.5,)):
-    """The scene's summary at each of ``instants`` (seconds, ascending) of one run."""
+def _scene_at_step(scene, resolution, integrator, dt_fraction):
+    """``scene`` at ``resolution`` with ``integrator`` at ``dt_fraction`` of its default step."""
     from wetcloth.model import DEFAULT_DT_S
 
-    sim = make_sim(scene, cloth__resolution=resolution, solver__integrator=integrator,
-                   solver__dt_s=DEFAULT_DT_S[integrator] * dt_fraction)
+    return make_sim(scene, cloth__resolution=resolution, solver__integrator=integrator,
+                    solver__dt_s=DEFAULT_DT_S[integrator] * dt_fraction)
+
+
+def _summaries(resolution, integrator, dt_fraction=1.0, scene="one_pinch", instants=(1.5,)):
+    """The scene's summary at each of ``instants`` (seconds, ascending) of one run."""
+    sim = _scene_at_step(scene, resolution, integrator, dt_fraction)
     out = []
     for t in instants:
         sim.advance(t - sim.state.t_s, record=False)
@@ -350,10 +355,7 @@ def test_default_scene_converges_with_the_step_at_resolution_30(integrator):
 def _frame_means(resolution, integrator, dt_fraction, instants, window_s=0.1, scene="one_pinch"):
     """The summary's lifted area, gap volume and pull force averaged over the frames (1/60 s) of the
     ``window_s`` before each instant, and its sealed pockets at the instant."""
-    from wetcloth.model import DEFAULT_DT_S
-
-    sim = make_sim(scene, cloth__resolution=resolution, solver__integrator=integrator,
-                   solver__dt_s=DEFAULT_DT_S[integrator] * dt_fraction)
+    sim = _scene_at_step(scene, resolution, integrator, dt_fraction)
     out = []
     for t in instants:
         sim.advance(t - window_s - sim.state.t_s, record=False)

@@ -231,7 +231,7 @@ if AVAILABLE:
                  pinch_height, pull_height, pull_speed, pull_delay, pinch_start, pin, pin_owner, pin_base, pin_dir,
                  si, sj, rest, k_spring, c_spring, ratio, lam, bending, st, st_w, kb, lam_bend, iterations,
                  gp, g_owner, g_w, g_k, g_pinch, g_base, g_start, g_dir,
-                 pt, lab, grad, V_ref, x_ref, K_air, boyle, q_now, P_o, p_entry,
+                 pt, lab, grad, V_ref, x_ref, K_air, boyle, q_now, cs, P_o, p_entry,
                  cand, c_d, c_n, c_x0, clamp, mu_s, mu_k,
                  f_air, fc, reaction, counters):
         """Substeps k_start, k_start + 1, ... of SmallStepsXPBD._step (the NumPy path there is the
@@ -250,7 +250,6 @@ if AVAILABLE:
         g_den = np.zeros(g_base.shape[0])
         for e in range(gp.shape[0]):
             g_den[g_owner[e]] += g_w[e] * g_w[e] * inv_mass[gp[e]]
-        cs = np.zeros(M)
         lam_p = np.zeros(M)
         Vc = np.zeros(M)
         for k in range(k_start, n_sub):
@@ -289,14 +288,9 @@ if AVAILABLE:
                     x[pin[e], c] = targets[e, c]
             last = k == n_sub - 1
             # The pockets: each sealed pocket's multiplier starts the substep at zero (as the springs'
-            # do) and its constraint joins every pass (pocket_pass); the gradients' weight for it.
-            if M > 0:
-                for a in range(M):
-                    cs[a] = 0.0
-                    lam_p[a] = 0.0
-                for e in range(G):
-                    p = pt[e]
-                    cs[lab[e]] += (grad[e, 0] ** 2 + grad[e, 1] ** 2 + grad[e, 2] ** 2) * inv_mass[p]
+            # do) and its constraint joins every pass (pocket_pass).
+            for a in range(M):
+                lam_p[a] = 0.0
             # Constraints; the last substep also collects their forces on the pinned points.
             if last and pin.shape[0] > 0:
                 for p in range(N):

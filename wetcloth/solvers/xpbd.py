@@ -219,6 +219,18 @@ class SmallStepsXPBD(Solver):
             out[:, comp] = np.bincount(pt, weights=w[lab] * g[:, comp], minlength=N)
         return out
 
+    def _pockets_updated(self, state, air, x: np.ndarray) -> tuple:
+        """What the passes need of the pockets just relabelled and measured at ``x``: the (point,
+        pocket) pairs and their gradients, the volumes and positions the gradients start from, the
+        air, which pockets follow Boyle's law, the others' pressure difference, and each pocket's
+        sum |g|^2 / m (constant until the next relabelling)."""
+        pt, lab, g = air.grad_point, air.grad_label, np.ascontiguousarray(air.grad)
+        V_ref = np.asarray(state.pocket_volume_m3, float).copy()
+        cs = np.bincount(lab, weights=(g * g).sum(axis=1) * self.inv_mass[pt], minlength=len(V_ref))
+        return (pt, lab, g, V_ref, x.copy(), np.asarray(state.pocket_air_pa_m3, float),
+                (air.stiffness > 0) & np.asarray(state.pocket_sealed),
+                np.asarray(state.pocket_pressure_pa, float) - self.model.atmospheric_pressure_pa, cs)
+
     def _pocket_pass(self, state, air, x, x0, d, n, finite, h, cs, lam_p, x_ref, V_ref, boyle, q_now) -> None:
         """One Gauss-Seidel pass over the pockets, each a constraint on its volume V (module doc): a
         sealed pocket's multiplier lam = h^2 q takes one Newton step towards h^2 (K / V - P_o), Boyle's
@@ -278,12 +290,8 @@ class SmallStepsXPBD(Solver):
                     # Relabel and carry the air over (its leak over the time since the last update).
                     air.update(state, x_prev, dk, n, self._air_age)
                     self._air_age = 0.0
-                    pt, lab, g = air.grad_point, air.grad_label, air.grad
-                    M = len(state.pocket_pressure_pa)
-                    V_ref, x_ref = np.asarray(state.pocket_volume_m3, float).copy(), x_prev.copy()
-                    boyle = (air.stiffness > 0) & np.asarray(state.pocket_sealed)
-                    q_now = np.asarray(state.pocket_pressure_pa, float) - m.atmospheric_pressure_pa
-                    cs = np.bincount(lab, weights=(g * g).sum(axis=1) * self.inv_mass[pt], minlength=M)
+                    pt, lab, g, V_ref, x_ref, _, boyle, q_now, cs = self._pockets_updated(state, air, x_prev)
+                    M = len(V_ref)
                 lam_p = np.zeros(M)
             # Constraints (the last substep also collects their forces on the pinched points).
             fc = np.zeros_like(x) if (len(pin) and k == n_sub - 1) else None
@@ -353,7 +361,7 @@ class SmallStepsXPBD(Solver):
                                               np.zeros(0, np.int64))
             g_base, g_start, g_dir = np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3))
         pockets = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0), x0, np.zeros(0),
-                   np.zeros(0, np.bool_), np.zeros(0))  # none, until the air is updated
+                   np.zeros(0, np.bool_), np.zeros(0), np.zeros(0))  # none, until the air is updated
         P_o = m.atmospheric_pressure_pa
         k = 0
         self.last_contacts = 0
@@ -363,11 +371,7 @@ class SmallStepsXPBD(Solver):
                 # Relabel and carry the air over (its leak over the time since the last update).
                 air.update(state, x, dk, n, self._air_age)
                 self._air_age = 0.0
-                boyle = (air.stiffness > 0) & np.asarray(state.pocket_sealed)
-                pockets = (air.grad_point, air.grad_label, np.ascontiguousarray(air.grad),
-                           np.asarray(state.pocket_volume_m3, float).copy(), x.copy(),
-                           np.asarray(state.pocket_air_pa_m3, float), boyle,
-                           np.asarray(state.pocket_pressure_pa, float) - P_o)
+                pockets = self._pockets_updated(state, air, x)
             k_next = kernels.substeps(
                 k, n_sub, h, float(state.t_s),
                 x, v, x_prev, x0, d, n, finite, self.mass, self.inv_mass, c["gravity"], c["drag_keep"], c["adh_t"],
