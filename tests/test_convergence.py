@@ -2,7 +2,8 @@
 tent, air that is never lost, and the default scene against its step and its grid.
 
 The slow versions (the default scene at resolutions 20 to 50, steps down to a quarter of the default
-at resolution 30) are marked ``slow``; ``python benchmarks/convergence.py`` prints their table.
+at resolution 30) are marked ``slow``; ``python benchmarks/convergence.py`` prints their table. Their
+quick versions for the default integrator, over the pull's first 0.7 s, run in CI.
 """
 
 import math
@@ -302,19 +303,20 @@ _NOT_YET = {
 }
 
 
-def _integrator_params(names):
-    return [pytest.param(i, marks=pytest.mark.xfail(strict=True, reason=_NOT_YET[i])) if i in _NOT_YET else i
-            for i in names]
+def test_implicit_converges_with_the_step_quick():
+    """Step convergence of the reference integrator on the coarse grid (quick, resolution 12, 1, 0.5
+    and 0.25 ms): see :func:`_check_step_convergence`. xpbd's quick test is over the pull at its
+    default resolution (below); on this grid it does not converge yet, nor do symplectic Euler and
+    projective dynamics: theirs are the slow strict expected failures below."""
+    _check_step_convergence(12, "implicit")
 
 
-@pytest.mark.parametrize("integrator", _integrator_params([i for i in INTEGRATORS if i != "symplectic"]))
-def test_default_scene_converges_with_the_step_quick(integrator):
-    """Step convergence (quick, resolution 12): see :func:`_check_step_convergence`. The integrators
-    that do not converge yet are strict expected failures, with their numbers. Symplectic Euler's
-    step is its stable substep, not a user's choice (``solver.dt_s`` only sets how often it reports),
-    and projective dynamics at its default (80 substeps of 4 passes) takes over two minutes here:
-    theirs are the slow tests below."""
-    _check_step_convergence(12, integrator)
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=_NOT_YET["xpbd"])
+def test_xpbd_steps_at_resolution_12():
+    """xpbd at resolution 12 and steps of 1/60, 1/120 and 1/240 s (120 substeps of 4 passes each):
+    see :func:`_check_step_convergence`."""
+    _check_step_convergence(12, "xpbd")
 
 
 @pytest.mark.slow
@@ -386,6 +388,19 @@ def test_xpbd_converges_with_the_step_at_resolution_30_over_frames():
         _agree([r[k] for r in runs], 0.05)
 
 
+# The quick versions for CI: the pull's first 0.7 s (the pinch at 3.5 of its 5 cm, the tent sealed and
+# growing), each quantity averaged over the six frames before it as in the slow xpbd tests.
+QUICK_INSTANT_S = (0.7,)
+
+
+def test_xpbd_converges_with_the_step_quick():
+    """xpbd, the default integrator, at the default resolution 30 and 1/60, 1/120 and 1/240 s: the
+    default scene's lifted area, gap volume and pull force averaged over 0.6 to 0.7 s agree within
+    5%, and every run stays sealed (the quick version of the test above; measured 65.3 / 65.7 /
+    66.1 cm2, 47.1 / 47.4 / 47.8 cm3 and 25.33 / 25.34 / 25.17 N). About 25 s."""
+    _agree([_frame_means(30, "xpbd", f, QUICK_INSTANT_S)[0] for f in (1.0, 0.5, 0.25)], 0.05)
+
+
 def _check_grid_convergence(runs):
     """Refining the grid converges: the change of lifted area, gap volume and pull force from the
     second finest to the finest grid is under 5%, and smaller than from the coarsest to the next (or
@@ -417,6 +432,16 @@ def test_xpbd_grid_convergence_20_to_50_over_frames(scene):
     runs = [_frame_means(n, "xpbd", 1.0, END_OF_PULL_AND_HOLD, scene=scene) for n in (20, 30, 40, 50)]
     for k in range(len(END_OF_PULL_AND_HOLD)):
         _check_grid_convergence([r[k] for r in runs])
+
+
+@pytest.mark.parametrize("scene", ["one_pinch", "thesis_one_pinch_400cm3"])
+def test_xpbd_grid_convergence_20_to_50_quick(scene):
+    """The grid test above over the pull's first 0.7 s (see :func:`_check_grid_convergence`), for
+    CI. Measured, resolutions 20 / 30 / 40 / 50: ``one_pinch`` 79.7 / 65.3 / 61.9 / 60.2 cm2, 58.5 /
+    47.1 / 44.9 / 43.7 cm3, 27.8 / 25.3 / 24.9 / 24.3 N; the 400 cm3 dome 294 / 398 / 402 / 403 cm2,
+    297 / 400 / 400 / 400 cm3, 9.43 / 5.34 / 5.14 / 5.06 N (at 20 x 20 it vents once and reseals
+    with three quarters of its air). About 25 s each."""
+    _check_grid_convergence([_frame_means(n, "xpbd", 1.0, QUICK_INSTANT_S, scene=scene)[0] for n in (20, 30, 40, 50)])
 
 
 # -- the fingertip ----------------------------------------------------------------------------------------
