@@ -121,43 +121,6 @@ def test_compiled_sweep_is_the_numpy_sweep():
     assert np.abs(out[0] - out[1]).max() < 1e-9
 
 
-@pytest.mark.parametrize("compiled", [pytest.param(True, marks=pytest.mark.skipif(
-    not _xpbd_kernels.AVAILABLE, reason="numba is not installed")), False])
-@pytest.mark.parametrize("suction_over_film, sticks", [(0.0, False), (2.0, True), (0.2, False)])
-def test_friction_counts_the_suction_that_presses_a_rim_point_on(compiled, suction_over_film, sticks):
-    """Coulomb friction (eq. 3.5) with the normal force of eq. 3.4, every force that presses the point
-    into the object: a point on the table (the pockets' pass leaves it a nanometre in) sliding along
-    it sticks when mu_s |F_N| h / m covers its speed, F_N the film's suction beyond its traction plus
-    a pocket's suction on the point, and otherwise slides on with mu_k |F_N| h / m less. Its speed
-    is 1.5 times what the film alone can stop, so it slides without the pocket's share (the pass
-    stops the point at the object: its projection carries no load), sticks with a pocket pressing
-    twice the film's load, and slides with a fifth of it."""
-    sim = make_sim("one_pinch", cloth__resolution=8, solver__integrator="xpbd")
-    s, m = sim.solver, sim.model
-    s.compiled = compiled
-    h = m.dt_s / s.substeps
-    x_prev = sim.state.x.copy()
-    N = len(x_prev)
-    normal = np.array([0.0, 0.0, 1.0])
-    clamp = np.asarray(m.film_clamp_pa * np.asarray(m.area_m2), float)
-    p, depth = N // 2 + 2, 1e-9
-    film_load = depth / h + clamp[p] * h / s.mass[p]  # |F_N| h / m of the film alone
-    speed = 1.5 * m.friction_static * film_load
-    x = x_prev + 1e-3 * normal  # every other point above the table: no contact
-    x[p] = x_prev[p] + np.array([speed * h, 0.0, 0.0]) - depth * normal
-    f_air = np.zeros((N, 3))
-    f_air[p] = -suction_over_film * clamp[p] * normal
-    v = np.zeros_like(x)
-    hits = s._contact(x, x_prev, v, np.arange(N), np.zeros(N), np.tile(normal, (N, 1)), x_prev.copy(), clamp,
-                      f_air, h)
-    assert hits == 1
-    load = film_load + suction_over_film * clamp[p] * h / s.mass[p]
-    assert (speed <= m.friction_static * load) == sticks
-    expected = 0.0 if sticks else speed - m.friction_kinetic * load
-    assert v[p, 0] == pytest.approx(expected, rel=1e-9, abs=1e-12)
-    assert x[p, 0] - x_prev[p, 0] == pytest.approx(expected * h, rel=1e-9, abs=1e-15)
-
-
 CORNERS = [(w, a, h) for w in (0.0, 1.0) for a in (0.0, 2000.0) for h in (0.0, 0.30)]
 
 

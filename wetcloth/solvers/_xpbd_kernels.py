@@ -182,12 +182,10 @@ if AVAILABLE:
                 x[p, q] += h * v[p, q]
 
     @_jit
-    def contact_friction(x, x_prev, v, cand, c_d, c_n, c_x0, mass, clamp, f_air, mu_s, mu_k, h):
+    def contact_friction(x, x_prev, v, cand, c_d, c_n, c_x0, mass, clamp, mu_s, mu_k, h):
         """Project the candidates out of the object along their tangent planes, Coulomb friction on the
-        substep's tangential motion with the normal force (the projection's, the film's ``clamp`` and
-        the pockets' suction ``f_air`` pressing the point on; ``f_air`` empty where there is none),
-        v <- (x - x_prev) / h, and no velocity into the object at a contact point. Returns the number
-        of contacts."""
+        substep's tangential motion with the projection's normal force, v <- (x - x_prev) / h, and no
+        velocity into the object at a contact point. Returns the number of contacts."""
         for p in range(x.shape[0]):
             for q in range(3):
                 v[p, q] = (x[p, q] - x_prev[p, q]) / h
@@ -206,9 +204,7 @@ if AVAILABLE:
             v0 = (x[p, 0] - x_prev[p, 0]) / h
             v1 = (x[p, 1] - x_prev[p, 1]) / h
             v2 = (x[p, 2] - x_prev[p, 2]) / h
-            # the normal force as a velocity change, |F_N| h / m
-            suction = -(f_air[p, 0] * n0 + f_air[p, 1] * n1 + f_air[p, 2] * n2) if f_air.shape[0] else 0.0
-            dvn = depth / h + (clamp[p] + max(suction, 0.0)) * h / mass[p]
+            dvn = depth / h + clamp[p] * h / mass[p]  # the normal force as a velocity change, |F_N| h / m
             vn = v0 * n0 + v1 * n1 + v2 * n2
             t0, t1, t2 = v0 - vn * n0, v1 - vn * n1, v2 - vn * n2
             speed = np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
@@ -338,8 +334,7 @@ if AVAILABLE:
                 for a in range(M):
                     Vc[a] = lam_p[a] / (h * h)
                 gather_pockets(f_air, pt, lab, grad, Vc)
-            hits = contact_friction(x, x_prev, v, cand, c_d, c_n, c_x0, mass, clamp, f_air if M > 0 else f_air[:0],
-                                    mu_s, mu_k, h)
+            hits = contact_friction(x, x_prev, v, cand, c_d, c_n, c_x0, mass, clamp, mu_s, mu_k, h)
             if hits > counters[0]:
                 counters[0] = hits
             for e in range(pin.shape[0]):

@@ -38,11 +38,7 @@ What each effect becomes:
   their nearest surface point (the object is queried exactly once per step;
   one exact projection at the end); the projection depth per substep is the
   normal force (m depth / h^2), and Coulomb friction (eq. 3.5) acts on the
-  substep's tangential motion with it (Macklin 2014). To it add what presses
-  the point on that the projection does not see (eq. 3.4: every force that
-  presses the point into the object): the film's suction beyond its traction,
-  and the pockets' suction on a rim point, which the pockets' pass stops at
-  the object instead of letting it carry the point in.
+  substep's tangential motion with it (Macklin 2014).
 
 The pull is the pinched points' reaction in the step's last substep: their mass
 times acceleration minus gravity, pressure, adhesion and the constraints' forces
@@ -322,7 +318,7 @@ class SmallStepsXPBD(Solver):
             if air is not None and M:  # the pressure force the passes applied, for the pull's reaction
                 f_air = self._gather_pockets(pt, lab, g, lam_p / (h * h), N)
             # Contact, friction, velocities.
-            hits = self._contact(x, x_prev, v, cand, c_d, c_n, c_x0, clamp, f_air, h)
+            hits = self._contact(x, x_prev, v, cand, c_d, c_n, c_x0, clamp, h)
             self.last_contacts = max(self.last_contacts, hits)
             if len(pin):
                 v[pin] = (targets - x_prev[pin]) / h
@@ -445,11 +441,10 @@ class SmallStepsXPBD(Solver):
         x_prev[:] = x
         x += h * v
 
-    def _contact(self, x, x_prev, v, cand, c_d, c_n, c_x0, clamp, f_air, h) -> int:
+    def _contact(self, x, x_prev, v, cand, c_d, c_n, c_x0, clamp, h) -> int:
         m = self.model
-        f_air = self._dummy[:0] if f_air is None else f_air
         if self.compiled:
-            return int(kernels.contact_friction(x, x_prev, v, cand, c_d, c_n, c_x0, self.mass, clamp, f_air,
+            return int(kernels.contact_friction(x, x_prev, v, cand, c_d, c_n, c_x0, self.mass, clamp,
                                                 m.friction_static, m.friction_kinetic, h))
         hits = 0
         if len(cand):
@@ -463,10 +458,7 @@ class SmallStepsXPBD(Solver):
             contact = np.zeros(m.n_points, bool)
             contact[pts] = True
             dvn = np.zeros(m.n_points)
-            load = clamp[pts]
-            if len(f_air):  # the suction the object resists (the pockets' pass stops a point on it)
-                load = load + np.maximum(-np.einsum("ij,ij->i", f_air[pts], nn), 0.0)
-            dvn[pts] = depth / h + load * h / self.mass[pts]  # the normal force as a velocity change
+            dvn[pts] = depth / h + clamp[pts] * h / self.mass[pts]  # the normal force as a velocity change
             full_n = np.zeros_like(x)
             full_n[pts] = nn
             apply_friction(vs, full_n, contact, dvn, m.friction_static, m.friction_kinetic)
