@@ -278,7 +278,7 @@ def _check_step_convergence(resolution, integrator):
 
 
 _NOT_YET = {
-    "symplectic": "issue 6: on the coarse grid (at the default resolution 30 it agrees within 5%, "
+    "symplectic": "the hold's ringing on the coarse grid (at the default resolution 30 it agrees within 5%, "
                   "test_default_scene_converges_with_the_step_at_resolution_30): at resolution 12 the report "
                   "interval 1/600, 1/1200, 1/2400 s (which moves the stable substep a little) gives lifted areas "
                   "of 182.8 / 181.7 / 171.9 cm2, gaps of 155.8 / 157.0 / 156.6 cm3 and pulls of 38.77 / 42.02 / "
@@ -287,13 +287,13 @@ _NOT_YET = {
                   "(fastest point 1.24 m/s on average over the hold, implicit 0.001 m/s) and the ringing ratchets "
                   "air in at the cap; the pressure force, along the normal only, does work the air does not "
                   "(test_wet_physics.py::test_pressure_force_does_the_work_of_the_air[in_plane])",
-    "projective": "issue 6, open: on the coarse grid (at the default resolution 30 it agrees within 3%, "
+    "projective": "the hold's ringing on the coarse grid (at the default resolution 30 it agrees within 3%, "
                   "test_default_scene_converges_with_the_step_at_resolution_30): at resolution 12, 80 substeps "
                   "of 4 passes at 1/60, 1/120 and 1/240 s give lifted areas of 158.9 / 162.2 / 174.0 cm2, gaps "
                   "of 153.7 / 157.7 / 156.1 cm3 and pulls of 53.33 / 45.22 / 42.76 N at 1.5 s (one sealed pocket "
                   "each; implicit 156.9 cm2, 151.0 cm3, 54.93 N). At the smaller steps the hold rings (fastest "
                   "point 0.9 and 1.3 m/s) and air ratchets in at the cap, as with symplectic Euler on this grid",
-    "xpbd": "issue 6, open: on the coarse grid (at the default resolution 30 it agrees within 5%, "
+    "xpbd": "the hold's ringing on the coarse grid (at the default resolution 30 it agrees within 5%, "
             "test_xpbd_converges_with_the_step_at_resolution_30_over_frames): at resolution 12, 120 substeps "
             "of 4 passes at 1/60, 1/120 and 1/240 s give lifted areas of 176.9 / 163.7 / 174.0 cm2, gaps of "
             "145.7 / 140.9 / 145.1 cm3 and pulls of 41.33 / 43.57 / 43.29 N at 1.5 s (one sealed pocket each; "

@@ -93,14 +93,14 @@ def test_rim_suction_grows_continuously_with_the_gap():
 
 
 _IN_PLANE_WORK = (
-    "issue 6, open: the pressure force is along the object's normal only (eq. 3.7 as dV/dz), while the "
+    "the specification's pressure force is along the object's normal only (eq. 3.7 as dV/dz), while the "
     "prism volume also changes with the triangles' projected areas as the cloth moves in the plane; the "
     "force field then has a curl and does work the air does not. In the default scene at resolution 12, "
     "symplectic Euler, 1.0 to 1.1 s, the air force does +15.1 mJ of work on the cloth where the sum of "
     "(P - P_o) dV is -15.3 mJ, and the tent rings at about 290 Hz (points up to 2.5 m/s) through the hold. "
     "With the in-plane part added (prototyped) the two agree within 1e-3 mJ, but the suction then draws the "
-    "rim inward and the default scene vents at resolution 12 (symplectic at 0.88 s, implicit by 1.5 s): a change of "
-    "the model of its own")
+    "rim inward and the default scene vents at resolution 12 (symplectic at 0.88 s, implicit by 1.5 s) and, with xpbd, "
+    "at its resolution 30 (0.83 s): a change of the model of its own")
 
 
 @pytest.mark.parametrize("motion", ["normal", pytest.param("in_plane", marks=pytest.mark.xfail(
