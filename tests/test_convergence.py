@@ -305,9 +305,12 @@ _NOT_YET = {
 
 def test_implicit_converges_with_the_step_quick():
     """Step convergence of the reference integrator on the coarse grid (quick, resolution 12, 1, 0.5
-    and 0.25 ms): see :func:`_check_step_convergence`. xpbd's quick test is over the pull at its
-    default resolution (below); on this grid it does not converge yet, nor do symplectic Euler and
-    projective dynamics: theirs are the slow strict expected failures below."""
+    and 0.25 ms): see :func:`_check_step_convergence`. These three agree, but as a plateau of
+    backward Euler's damping of the hold's ringing: at 0.0625 ms it gives 170.2 cm2 and 46.2 N
+    against 156.9 cm2 and 54.9 N at 1 ms, towards the ringing answer of symplectic Euler on this
+    grid (at resolution 30, 0.125 ms agrees with 0.25 ms within 0.6%). xpbd's quick test is over the
+    pull at its default resolution (below); on this grid it does not converge, nor do symplectic
+    Euler and projective dynamics: theirs are the slow strict expected failures below."""
     _check_step_convergence(12, "implicit")
 
 
@@ -396,7 +399,8 @@ QUICK_INSTANT_S = (0.7,)
 def test_xpbd_converges_with_the_step_quick():
     """xpbd, the default integrator, at the default resolution 30 and 1/60, 1/120 and 1/240 s: the
     default scene's lifted area, gap volume and pull force averaged over 0.6 to 0.7 s agree within
-    5%, and every run stays sealed (the quick version of the test above; measured 65.3 / 65.7 /
+    5%, and every run ends with the same outcome (the quick version of the test above; measured,
+    one sealed pocket each: 65.3 / 65.7 /
     66.1 cm2, 47.1 / 47.4 / 47.8 cm3 and 25.33 / 25.34 / 25.17 N). About 25 s."""
     _agree([_frame_means(30, "xpbd", f, QUICK_INSTANT_S)[0] for f in (1.0, 0.5, 0.25)], 0.05)
 

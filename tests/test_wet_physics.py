@@ -100,7 +100,7 @@ _IN_PLANE_WORK = (
     "(P - P_o) dV is -15.3 mJ, and the tent rings at about 290 Hz (points up to 2.5 m/s) through the hold. "
     "With the in-plane part added (prototyped) the two agree within 1e-3 mJ, but the suction then draws the "
     "rim inward and the default scene vents at resolution 12 (symplectic at 0.88 s, implicit by 1.5 s) and, with xpbd, "
-    "at its resolution 30 (0.83 s): a change of the model of its own")
+    "at the default resolution 30 (0.83 s): a change of the model of its own")
 
 
 @pytest.mark.parametrize("motion", ["normal", pytest.param("in_plane", marks=pytest.mark.xfail(
