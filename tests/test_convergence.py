@@ -400,8 +400,8 @@ def test_xpbd_converges_with_the_step_quick():
     """xpbd, the default integrator, at the default resolution 30 and 1/60, 1/120 and 1/240 s: the
     default scene's lifted area, gap volume and pull force averaged over 0.6 to 0.7 s agree within
     5%, and every run ends with the same outcome (the quick version of the test above; measured,
-    one sealed pocket each: 65.3 / 65.7 /
-    66.1 cm2, 47.1 / 47.4 / 47.8 cm3 and 25.33 / 25.34 / 25.17 N). About 25 s."""
+    one sealed pocket each: 65.3 / 65.7 / 66.1 cm2, 47.1 / 47.4 / 47.8 cm3 and 25.33 / 25.34 /
+    25.17 N). About 25 s."""
     _agree([_frame_means(30, "xpbd", f, QUICK_INSTANT_S)[0] for f in (1.0, 0.5, 0.25)], 0.05)
 
 

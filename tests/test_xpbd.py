@@ -53,18 +53,15 @@ def test_pocket_passes_solve_boyle_implicitly():
     air.update(st, x, d, n, 0.0)
     k = int(np.flatnonzero(st.pocket_sealed)[0])
     assert air.stiffness[k] > 0
-    pt, lab, g = air.grad_point, air.grad_label, air.grad
-    M = len(st.pocket_pressure_pa)
-    V_ref = np.asarray(st.pocket_volume_m3, float).copy()
-    boyle = (air.stiffness > 0) & st.pocket_sealed
-    q_now = st.pocket_pressure_pa - sim.model.atmospheric_pressure_pa
-    cs = np.bincount(lab, weights=(g * g).sum(axis=1) * s.inv_mass[pt], minlength=M)
+    pockets = s._pockets_updated(st, air, x)
+    pt, lab, g, V_ref, _, _, _, _, cs = pockets
+    M = len(V_ref)
     rng = np.random.default_rng(3)
     x_pred = x + 1e-4 * rng.standard_normal(x.shape) * s.free[:, None]
     xs, lam = x_pred.copy(), np.zeros(M)
     no_contact = np.zeros(len(x), bool)  # the object's cap on suction's pull stays out of this check
     for _ in range(30):
-        s._pocket_pass(st, air, xs, x, d, n, no_contact, h, cs, lam, x, V_ref, boyle, q_now)
+        s._pocket_pass(pockets, xs, x, d, n, no_contact, h, lam)
     q = lam[k] / (h * h)
     P_o = sim.model.atmospheric_pressure_pa
     sel = lab == k

@@ -330,7 +330,7 @@ if AVAILABLE:
                 if M > 0:
                     pocket_pass(x, x0, d, n, finite, contact, inv_mass, pt, lab, grad, V_ref, x_ref, K_air, boyle,
                                 q_now, P_o, p_entry, h, cs, lam_p, Vc, f_air)
-            if M > 0:  # the pressure force the passes applied, for the pull's reaction
+            if M > 0 and collect:  # the pressure force the passes applied, for the pull's reaction
                 for a in range(M):
                     Vc[a] = lam_p[a] / (h * h)
                 gather_pockets(f_air, pt, lab, grad, Vc)

@@ -231,18 +231,18 @@ class SmallStepsXPBD(Solver):
                 (air.stiffness > 0) & np.asarray(state.pocket_sealed),
                 np.asarray(state.pocket_pressure_pa, float) - self.model.atmospheric_pressure_pa, cs)
 
-    def _pocket_pass(self, state, air, x, x0, d, n, finite, h, cs, lam_p, x_ref, V_ref, boyle, q_now) -> None:
-        """One Gauss-Seidel pass over the pockets, each a constraint on its volume V (module doc): a
-        sealed pocket's multiplier lam = h^2 q takes one Newton step towards h^2 (K / V - P_o), Boyle's
-        law at its volume now (V = V_ref + g . (x - x_ref), the gradient's linearisation since the last
-        update), against the points' inertia (``cs`` = sum |g|^2 / m); the rim's valve bounds q. Any
-        other pocket (open, on its floor) pushes with its pressure ``q_now``. The points move by
-        g dlam / m, a point drawn towards the object at most onto it (a nanometre in, for the contact)."""
-        pt, lab, g = air.grad_point, air.grad_label, air.grad
+    def _pocket_pass(self, pockets, x, x0, d, n, finite, h, lam_p) -> None:
+        """One Gauss-Seidel pass over the pockets (``pockets``: :meth:`_pockets_updated`), each a
+        constraint on its volume V (module doc): a sealed pocket's multiplier lam = h^2 q takes one
+        Newton step towards h^2 (K / V - P_o), Boyle's law at its volume now (V = V_ref + g . (x -
+        x_ref), the gradient's linearisation since the last update), against the points' inertia
+        (``cs`` = sum |g|^2 / m); the rim's valve bounds q. Any other pocket (open, on its floor)
+        pushes with its pressure ``q_now``. The points move by g dlam / m, a point drawn towards the
+        object at most onto it (a nanometre in, for the contact)."""
+        pt, lab, g, V_ref, x_ref, K, boyle, q_now, cs = pockets
         M = len(V_ref)
         P_o, p_entry = self.model.atmospheric_pressure_pa, self.model.entry_pressure_pa
         V = np.maximum(V_ref + np.bincount(lab, weights=(g * (x[pt] - x_ref[pt])).sum(axis=1), minlength=M), 1e-15)
-        K = np.asarray(state.pocket_air_pa_m3, float)
         q = K / V - P_o
         k = np.where(np.abs(q) > p_entry, 0.0, K / V**2)  # held at the valve: no stiffness
         q = np.clip(q, -p_entry, p_entry)
@@ -290,7 +290,8 @@ class SmallStepsXPBD(Solver):
                     # Relabel and carry the air over (its leak over the time since the last update).
                     air.update(state, x_prev, dk, n, self._air_age)
                     self._air_age = 0.0
-                    pt, lab, g, V_ref, x_ref, _, boyle, q_now, cs = self._pockets_updated(state, air, x_prev)
+                    pockets = self._pockets_updated(state, air, x_prev)
+                    pt, lab, g, V_ref = pockets[:4]
                     M = len(V_ref)
                 lam_p = np.zeros(M)
             # Constraints (the last substep also collects their forces on the pinched points).
@@ -313,9 +314,9 @@ class SmallStepsXPBD(Solver):
                     lam_grip += dl
                     x[gp] += (self.inv_mass[gp] * gw)[:, None] * dl[own]  # the groups are disjoint
                 if air is not None and M:
-                    self._pocket_pass(state, air, x, x0, d, n, finite, h, cs, lam_p, x_ref, V_ref, boyle, q_now)
+                    self._pocket_pass(pockets, x, x0, d, n, finite, h, lam_p)
             f_air = None
-            if air is not None and M:  # the pressure force the passes applied, for the pull's reaction
+            if air is not None and M and fc is not None:  # the pressure force the passes applied, for the pull's reaction
                 f_air = self._gather_pockets(pt, lab, g, lam_p / (h * h), N)
             # Contact, friction, velocities.
             hits = self._contact(x, x_prev, v, cand, c_d, c_n, c_x0, clamp, h)
