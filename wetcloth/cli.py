@@ -1,4 +1,4 @@
-"""The command line: ``wetcloth run``, ``wetcloth scenes``, ``wetcloth app``.
+"""The command line: ``wetcloth run``, ``scenes`` and ``app`` here; ``record`` and ``bench`` from their packages.
 
 A user's mistake (an unknown scene, a bad key or value, an unwritable output
 folder) exits with status 2 and one line on stderr, never a traceback.
@@ -7,42 +7,24 @@ folder) exits with status 2 and one line on stderr, never a traceback.
 from __future__ import annotations
 
 import argparse
-import csv
 import io
 import json
 import math
-import os
 import sys
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
-from .files import writable_folder
+from .bench import add_parser as add_bench_parser
+from .files import atomic_write, csv_text, writable_folder
 from .model import build_model
+from .record import add_parser as add_record_parser
 from .scene import SceneError, describe_keys, list_scenes, load_scene
 from .simulation import Simulation
 
 
 class UserError(Exception):
     pass
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    """Write a file whole or not at all: a temporary file in the same folder, then a rename."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; an output file is an ordinary file
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def obj_text(vertices, faces) -> str:
@@ -52,15 +34,6 @@ def obj_text(vertices, faces) -> str:
         out.write(f"v {v[0]:.9g} {v[1]:.9g} {v[2]:.9g}\n")
     for f in faces:
         out.write(f"f {f[0] + 1} {f[1] + 1} {f[2] + 1}\n")
-    return out.getvalue()
-
-
-def csv_text(rows: list[dict]) -> str:
-    out = io.StringIO()
-    if rows:
-        w = csv.DictWriter(out, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
     return out.getvalue()
 
 
@@ -90,12 +63,12 @@ def cmd_run(args) -> int:
         rows = sim.advance(seconds, record=out_dir is not None, progress=progress) or [sim.summary()]
     summary = sim.summary()
     if out_dir is not None:
-        _atomic_write(out_dir / "timeseries.csv", csv_text(rows))
+        atomic_write(out_dir / "timeseries.csv", csv_text(rows))
         if sim.finite:
-            _atomic_write(out_dir / "final.obj", obj_text(*sim.mesh()))
+            atomic_write(out_dir / "final.obj", obj_text(*sim.mesh()))
         elif (out_dir / "final.obj").exists():
             (out_dir / "final.obj").unlink()  # not a previous run's mesh beside this run's summary
-        _atomic_write(out_dir / "summary.json", json.dumps(_json_safe(summary), indent=2) + "\n")
+        atomic_write(out_dir / "summary.json", json.dumps(_json_safe(summary), indent=2) + "\n")
     if not summary["finite"]:
         print(f"wetcloth: the state became non-finite at t = {summary['t_s']:.4f} s; stopped there", file=sys.stderr)
     print(json.dumps(_json_safe(summary)))
@@ -146,18 +119,16 @@ def parser() -> argparse.ArgumentParser:
     s = sub.add_parser("scenes", help="list the built-in scenes")
     s.add_argument("--keys", action="store_true", help="list every scene key with its default and range")
     s.set_defaults(func=cmd_scenes)
-    from .record import add_parser as add_record_parser  # `wetcloth record` (issue 9): the code is in record.py
-
     add_record_parser(sub)
-    from .bench import add_parser as add_bench_parser  # `wetcloth bench` (issue 7): the code is in bench/
-
     add_bench_parser(sub)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     try:
+        argv = sys.argv[1:] if argv is None else list(argv)
         args = parser().parse_args(argv)
+        args.argv = argv  # what the user typed: a benchmark's tables say the command that made them
         return args.func(args)
     except (SceneError, UserError) as e:
         print(f"wetcloth: {e}", file=sys.stderr)
