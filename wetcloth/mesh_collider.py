@@ -61,7 +61,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from .colliders import Collider
+from .shapes import Collider
 from .scene import MESHES_DIR, SceneError
 
 # |x - c| below which the normal is the pseudonormal instead of the direction to x.
