@@ -21,7 +21,8 @@ import numpy as np
 
 from wetcloth import Simulation, SceneError, build_model, list_scenes, load_scene
 from wetcloth.scene import parse_override
-from wetcloth.solvers import SOLVERS, warm_up
+from wetcloth.simulation import warm_up
+from wetcloth.solvers import SOLVERS
 
 from .control import ControlChannel, ControlError, Setting
 from .colour import MODES

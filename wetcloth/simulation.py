@@ -93,3 +93,15 @@ class Simulation:
             return 1.0
         travel = float(np.max(np.abs(self.control.pull_height_m - self.state.pinch_height_m)))
         return m.pull_delay_s + travel / self.control.pull_speed_m_s + 0.5
+
+
+def warm_up() -> float:
+    """Compile the compiled integrators' kernels now, on a 4 x 4 cloth; returns the seconds it took.
+
+    numba compiles a kernel at its first call and caches it on disk, so only the first run after an
+    install pays; the compile holds the interpreter, so an app calls this before it listens rather
+    than stall its first page and its Ctrl-C.
+    """
+    t0 = time.perf_counter()
+    Simulation.from_scene(None, {"cloth.resolution": 4, "solver.integrator": "xpbd"}).step()
+    return time.perf_counter() - t0
