@@ -4,9 +4,12 @@
     wetcloth bench peer                the same cloth in Bullet (pybullet), A/B interleaved, 1/60 and 1/240 s
     wetcloth bench accuracy [--quick]  error against a converged reference vs cost; Pareto plot; grid's share
     wetcloth bench extremes [--quick]  every corner of the parameter box, each integrator, its largest step
+    wetcloth bench docs [--docs DIR]   copy the tables written with --out into the docs pages that include them
 
 Every integrator registered in :data:`wetcloth.solvers.SOLVERS` is measured;
-the default is the scene schema's ``solver.integrator`` default.
+the default is the scene schema's ``solver.integrator`` default. A table
+written with ``--out`` says the command line that made it and the machine's
+core count.
 """
 
 from __future__ import annotations
@@ -70,12 +73,24 @@ def add_parser(sub) -> None:
     e.add_argument("--seconds", type=float, default=None, help="simulated seconds per corner (default 0.5, --quick 0.1)")
     e.set_defaults(func=_lazy("extremes"))
 
+    d = bs.add_parser("docs", help="copy the tables written with --out into the docs pages that include them")
+    d.add_argument("--docs", default="docs", metavar="DIR",
+                   help="the folder of Markdown pages whose <!-- bench: FILE --> blocks are filled (default docs)")
+    d.set_defaults(func=_lazy("docs"))
+
 
 def _lazy(module: str):
     def run(args) -> int:
         import importlib
+        import shlex
 
-        return importlib.import_module(f"{__name__}.{module}").run(args)
+        from .common import COMMAND
+
+        token = COMMAND.set("wetcloth " + shlex.join(getattr(args, "argv", None) or ["bench", module]))
+        try:
+            return importlib.import_module(f"{__name__}.{module}").run(args)
+        finally:
+            COMMAND.reset(token)
 
     return run
 

@@ -11,15 +11,17 @@ import json
 import math
 import os
 import sys
-import tempfile
+from contextvars import ContextVar
 from pathlib import Path
 from typing import Iterable
 
-from ..files import writable_folder
+from ..files import atomic_write, replacing, writable_folder
 from ..scene import SCHEMA, SceneError
 from ..solvers import SOLVERS
 
 FRAME_S = 1.0 / 60.0
+# The command line being run, as the user typed it: each table written to a file says it.
+COMMAND: ContextVar[str] = ContextVar("wetcloth_bench_command", default="wetcloth bench")
 
 
 class BenchError(SceneError):
@@ -100,6 +102,12 @@ def markdown_table(header: list[str], rows: list[list]) -> str:
     return "\n".join(lines)
 
 
+def cores_text() -> str:
+    """The machine's core count as a table's footnote says it (``os.cpu_count()``: logical cores)."""
+    n = os.cpu_count()
+    return f"{n} core{'s' if n != 1 else ''}" if n else "an unknown number of cores"
+
+
 def json_safe(d: dict) -> dict:
     out = {}
     for k, v in d.items():
@@ -111,7 +119,8 @@ def json_safe(d: dict) -> dict:
 
 class Output:
     """Where a benchmark's results go: tables (markdown) or JSON lines on stdout, notes on stderr,
-    and, with ``--out DIR``, the same tables and lines written to files there."""
+    and, with ``--out DIR``, the same tables and lines written to files there; in the file, each
+    table ends with the command line that made it and the machine's core count."""
 
     def __init__(self, name: str, as_json: bool, out_dir: str | None, plot: str | None):
         self.name = name
@@ -144,27 +153,9 @@ class Output:
 
     def finish(self) -> None:
         if self.out_dir is not None:
-            atomic_write_text(self.out_dir / f"{self.name}.jsonl", "".join(l + "\n" for l in self.lines))
-            atomic_write_text(self.out_dir / f"{self.name}.md", "\n".join(self.tables))
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
-        _finish_tmp(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _finish_tmp(tmp: str, path: Path) -> None:
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    os.replace(tmp, path)
+            made_by = f"\nMade by `{COMMAND.get()}` on a machine with {cores_text()}.\n"
+            atomic_write(self.out_dir / f"{self.name}.jsonl", "".join(l + "\n" for l in self.lines))
+            atomic_write(self.out_dir / f"{self.name}.md", "\n".join(t + made_by for t in self.tables))
 
 
 def pyplot():
@@ -181,15 +172,9 @@ def pyplot():
 
 def save_figure(fig, path: Path) -> None:
     """Write a figure whole or not at all (a temporary file beside it, then a rename)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=120, bbox_inches="tight")
-        _finish_tmp(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        with replacing(path) as tmp:
+            fig.savefig(tmp, dpi=120, bbox_inches="tight")
     finally:
         import matplotlib.pyplot as plt
 
