@@ -1,5 +1,6 @@
 """The benchmarks write their own docs: each table says its command and cores; `wetcloth bench docs` splices them in."""
 
+import json
 import os
 import re
 import shlex
@@ -96,6 +97,7 @@ def test_a_written_table_says_its_command_and_the_cores_and_no_time(tmp_path, ca
 
     def run(args):  # a benchmark that writes two tables at once, instead of minutes of simulation
         out = Output("extremes", args.json, args.out, None)
+        out.row({"table": "extremes", "a": 1.0})
         out.table("First", ["a"], [[1.0]])
         out.table("Second", ["b"], [[2]], note="a note")
         out.finish()
@@ -112,3 +114,19 @@ def test_a_written_table_says_its_command_and_the_cores_and_no_time(tmp_path, ca
     assert text.index("First") < text.index(made_by) < text.index("Second") < text.rindex(made_by)
     assert made_by not in stdout  # the terminal's tables answer the command just typed
     assert not re.search(r"\d{4}-\d\d-\d\d|\d\d?:\d\d|UTC|load", text)
+    (line,) = (tmp_path / "bench dir" / "extremes.jsonl").read_text().splitlines()
+    assert json.loads(line) == {"table": "extremes", "a": 1.0, "command": f"wetcloth {shlex.join(argv)}", "cores": n}
+
+
+def test_rows_drawn_again_keep_the_command_and_cores_that_measured_them(tmp_path):
+    """`bench accuracy --from` re-emits saved rows: their tables name the runs that measured them, not the redraw."""
+    out = Output("accuracy", False, tmp_path, None)
+    out.row({"table": "accuracy", "a": 1, "command": "wetcloth bench accuracy --out a", "cores": 16})
+    out.row({"table": "accuracy", "a": 2, "command": "wetcloth bench accuracy --out b", "cores": 16})
+    out.row({"table": "accuracy", "a": 3, "command": "wetcloth bench accuracy --out a", "cores": 16})
+    out.table("Accuracy", ["a"], [[1], [2], [3]])
+    out.finish()
+    assert (tmp_path / "accuracy.md").read_text().endswith(
+        "\nMade by `wetcloth bench accuracy --out a` and `wetcloth bench accuracy --out b` on a machine with 16 cores.\n")
+    assert [json.loads(line)["command"][-1] for line in (tmp_path / "accuracy.jsonl").read_text().splitlines()] == [
+        "a", "b", "a"]

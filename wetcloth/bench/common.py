@@ -102,10 +102,15 @@ def markdown_table(header: list[str], rows: list[list]) -> str:
     return "\n".join(lines)
 
 
-def cores_text() -> str:
-    """The machine's core count as a table's footnote says it (``os.cpu_count()``: logical cores)."""
-    n = os.cpu_count()
-    return f"{n} core{'s' if n != 1 else ''}" if n else "an unknown number of cores"
+def made_by_text(made_by: list[tuple[str, int | None]]) -> str:
+    """A table's last line: the command lines that measured its rows and their machines' core counts
+    (``os.cpu_count()``, logical cores)."""
+    def cores(n):
+        return f"{n} core{'s' if n != 1 else ''}" if n else "an unknown number of cores"
+
+    if len({n for _, n in made_by}) == 1:
+        return f"Made by {' and '.join(f'`{c}`' for c, _ in made_by)} on a machine with {cores(made_by[0][1])}."
+    return "Made by " + " and ".join(f"`{c}` on a machine with {cores(n)}" for c, n in made_by) + "."
 
 
 def json_safe(d: dict) -> dict:
@@ -119,8 +124,8 @@ def json_safe(d: dict) -> dict:
 
 class Output:
     """Where a benchmark's results go: tables (markdown) or JSON lines on stdout, notes on stderr,
-    and, with ``--out DIR``, the same tables and lines written to files there; in the file, each
-    table ends with the command line that made it and the machine's core count."""
+    and, with ``--out DIR``, the same tables and lines written to files there. Each line carries the
+    command line and core count that measured it, and in the file each table ends with them."""
 
     def __init__(self, name: str, as_json: bool, out_dir: str | None, plot: str | None):
         self.name = name
@@ -129,6 +134,7 @@ class Output:
         self.plot_path = Path(plot) if plot else (self.out_dir / f"{name}.png" if self.out_dir else None)
         self.lines: list[str] = []
         self.tables: list[str] = []
+        self.made_by: list[tuple[str, int | None]] = []  # (command line, cores) of the rows, in order
         for path, flag in ((self.out_dir, "--out"), (self.plot_path.parent if self.plot_path else None, "--plot")):
             if path is None:
                 continue
@@ -137,6 +143,11 @@ class Output:
             raise BenchError(f"--plot {plot}: expected a file name ending in .png, .svg or .pdf")
 
     def row(self, obj: dict) -> None:
+        """One result as a JSON line; it says the command and cores that measured it (a row drawn
+        again from saved lines keeps the ones it had)."""
+        obj = {**obj, "command": obj.get("command", COMMAND.get()), "cores": obj.get("cores", os.cpu_count())}
+        if (obj["command"], obj["cores"]) not in self.made_by:
+            self.made_by.append((obj["command"], obj["cores"]))
         line = json.dumps(json_safe(obj))
         self.lines.append(line)
         if self.as_json:
@@ -153,7 +164,7 @@ class Output:
 
     def finish(self) -> None:
         if self.out_dir is not None:
-            made_by = f"\nMade by `{COMMAND.get()}` on a machine with {cores_text()}.\n"
+            made_by = f"\n{made_by_text(self.made_by or [(COMMAND.get(), os.cpu_count())])}\n"
             atomic_write(self.out_dir / f"{self.name}.jsonl", "".join(l + "\n" for l in self.lines))
             atomic_write(self.out_dir / f"{self.name}.md", "\n".join(t + made_by for t in self.tables))
 
