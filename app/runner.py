@@ -20,12 +20,15 @@ from typing import Any, Callable
 import numpy as np
 
 from wetcloth import Simulation, SceneError, build_model, list_scenes, load_scene
+from wetcloth.colour import PressureScale, pressure_on_cloth_pa, scene_scale
+from wetcloth.render import object_surface
 from wetcloth.scene import parse_override
 from wetcloth.simulation import warm_up
 from wetcloth.solvers import SOLVERS
 
 from .control import ControlChannel, ControlError, Setting
-from .colour import MODES
+from .colour import MODES, PRESSURE_SCALES, gap_scale_mm
+from .profile import ProfileLine
 
 FRAME_S = 1.0 / 60.0  # the Step button advances this much simulated time
 PINCH_MODES = ("none", "one point", "two points")
@@ -34,26 +37,40 @@ DEFAULT_MESH = "bowl_bump.obj"  # in assets/meshes: what the object choice "mesh
 TWO_POINTS = [[0.35, 0.5], [0.65, 0.5]]  # the two_pinch scene's pinches
 MAX_LAG_S = 0.1  # behind real time by more than this: run in slow motion rather than catch up
 
-# The resolutions offered; the app starts at DEFAULT_RESOLUTION unless the scene
-# or --set cloth.resolution says otherwise (measured, see README "App").
+# The resolutions offered; the app starts at DEFAULT_RESOLUTION unless --set cloth.resolution
+# says otherwise.
 RESOLUTIONS = (10, 12, 16, 20, 25, 30, 40, 50)
-# The default scene's own resolution, so that the app shows what a headless run of the scene
-# gives. Since xpbd's default became converged (120 substeps of 4 passes, 17 December 2026) it
-# runs there at 0.2x real time (4.7 wall s per simulated s headless; in headless Chromium 11.7
-# mesh frames/s, a 188 ms slider-to-readout latency); resolution 12 holds real time (README, "App").
-DEFAULT_RESOLUTION = 30
-# Wall seconds per simulated second of the default scene, per integrator and resolution,
-# measured with `python -m wetcloth_app.measure_cost` on the 2-core development machine:
-# shown beside the resolution choice. xpbd at its default of 120 substeps of 4 passes (mean of
-# two runs, 0.3 s, 18:48 UTC on 17 December, the machine quiet); the others as noted.
+# Wall seconds per simulated second of the default scene (one_pinch, pulled as in the app), per
+# integrator at its defaults and resolution, measured headless with
+# `python -m wetcloth_app.measure_cost` on the 2-core development machine (xpbd: mean of two runs of
+# 0.3 s on the quiet machine; the others with the machine shared, so on the slow side). The app's
+# default resolution is chosen from it (realtime_resolution): re-measure it, and the default follows.
 MEASURED_COST_S_PER_S: dict[str, dict[int, float]] = {
     "xpbd": {10: 0.52, 12: 0.75, 16: 1.39, 20: 2.18, 25: 3.20, 30: 4.70, 40: 8.16, 50: 12.88},
-    # projective at its default of 80 substeps of 4 passes (one run, 0.3 s, 17 December, the machine shared)
     "projective": {10: 21.8, 12: 21.6, 16: 22.9, 20: 24.7, 25: 36.3, 30: 53.2, 40: 68.9, 50: 149.0},
-    # implicit and symplectic: mean of two runs, 01:34 and 01:43 UTC, the machine shared (load 4 to 12)
     "implicit": {10: 5.4, 12: 4.7, 16: 9.5, 20: 17.1},
     "symplectic": {10: 24.9, 12: 31.5, 16: 50.7, 20: 72.0},
 }
+# The share of real time the simulation thread may take and still play in real time with a
+# browser on the same two cores: the streamer, the GLB encoding and a software-WebGL browser take
+# the rest. Measured in headless Chromium (tests/browser_measure.py): xpbd at resolution 12
+# (0.75 s per s headless) plays at 1.00x real time, at 16 (1.39) in slow motion.
+REALTIME_BUDGET = 0.8
+DEFAULT_INTEGRATOR = "xpbd"  # the scenes' integrator (wetcloth.scene's default)
+FALLBACK_RESOLUTION = 12  # an integrator with no measured cost
+
+
+def realtime_resolution(costs: dict[int, float] | None, budget: float = REALTIME_BUDGET) -> int:
+    """The finest resolution whose measured cost fits ``budget`` wall s per simulated s (the coarsest
+    measured one if none does; FALLBACK_RESOLUTION without a table)."""
+    if not costs:
+        return FALLBACK_RESOLUTION
+    fits = [r for r, c in costs.items() if c <= budget]
+    return max(fits) if fits else min(costs)
+
+
+DEFAULT_RESOLUTION = realtime_resolution(MEASURED_COST_S_PER_S.get(DEFAULT_INTEGRATOR))
+START_DELAY_S = 1.0  # after the first browser connects: time for it to draw the cloth before the pull starts
 
 
 def settings(scenes: tuple[str, ...], integrators: tuple[str, ...]) -> dict[str, Setting]:
@@ -68,6 +85,8 @@ def settings(scenes: tuple[str, ...], integrators: tuple[str, ...]) -> dict[str,
         "integrator": Setting("Integrator", "choice", "rebuild", choices=integrators),
         "resolution": Setting("Resolution", "int", "restart", 3, 100),
         "colouring": Setting("Colouring", "choice", "display", choices=MODES),
+        "pressure_scale": Setting("Pressure scale", "choice", "display", choices=PRESSURE_SCALES),
+        "follow_camera": Setting("Camera follows the cloth", "bool", "display"),
         "playing": Setting("Playing", "bool", "live"),
         "click_places_pinch": Setting("Click on the cloth places a pinch", "bool", "display"),
     }
@@ -82,7 +101,7 @@ class Frame:
     vertices: np.ndarray  # (N, 3) m, always finite
     faces: np.ndarray  # (T, 3)
     uv: np.ndarray  # (N, 2) cloth coordinates of the vertices
-    dp_kpa: np.ndarray  # (N,) P_o - P_pocket under each point, kPa (0 off sealed pockets)
+    pressure_pa: np.ndarray  # (N,) P - P_o on the cloth, Pa (wetcloth.colour: suction negative, 0 off sealed pockets)
     gap_mm: np.ndarray  # (N,) gap between each point and the object, mm (0 with no object or not shown)
     touching: np.ndarray  # (N,) bool
     pinch_positions: np.ndarray  # (P, 3) m
@@ -97,27 +116,17 @@ class Frame:
     size_m: float
     object_mesh: tuple[np.ndarray, np.ndarray] | None  # what to draw for the object (vertices, faces)
     n: int  # points per side
+    scene_scale: PressureScale  # the pressure colour scale the scene fixes for this run
+    gap_max_mm: float  # the gap height's colour scale, fixed from the pull height at the last build
+    profile_cm: tuple  # (distance, cloth height, object's surface height or None), cm, along the section line
+    atmospheric_pa: float = 101325.0  # P_o
+    waiting: bool = False  # held at t = 0 until a browser connects
 
 
 def object_mesh(model) -> tuple[np.ndarray, np.ndarray] | None:
-    """Triangles that draw the model's collider (from the model's own collider description)."""
-    import trimesh
-
-    c = model.collider
-    if c.kind == "plane":
-        o, eu, ev = c.frame(model.size_m)
-        half = 0.4  # an 80 cm table around the 30 cm cloth
-        corners = np.array([o + a * half * eu + b * half * ev for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
-        return corners - 1e-3 * c.up, np.array([[0, 1, 2], [0, 2, 3]])  # 1 mm below: no z-fighting
-    if c.kind == "sphere":
-        m = trimesh.creation.icosphere(subdivisions=3, radius=c.radius * 0.995)
-        return np.asarray(m.vertices) + c.center, np.asarray(m.faces)
-    if c.kind == "box":
-        m = trimesh.creation.box(extents=2 * c.half - 2e-3)
-        return np.asarray(m.vertices) + c.center, np.asarray(m.faces)
-    if c.kind == "mesh":
-        return np.asarray(c.mesh.vertices), np.asarray(c.mesh.faces)
-    return None
+    """Triangles that draw the model's object, set back from its surface so the cloth on it hides it
+    (wetcloth.render.object_surface, as the figures draw it)."""
+    return object_surface(model)
 
 
 def _values_from_scene(scene: dict) -> dict[str, Any]:
@@ -137,11 +146,13 @@ class SimulationRunner:
     ``scene`` and ``overrides`` (a list of ``KEY=VALUE`` strings or a dict, as
     :func:`wetcloth.load_scene` takes them) give the first scene; a bad one
     raises :class:`wetcloth.SceneError` here, before any thread starts.
-    ``realtime=False`` steps as fast as it can (tests).
+    ``realtime=False`` steps as fast as it can (tests). ``waiting=True`` holds the run at t = 0
+    until :meth:`release` (the app releases it when the first browser has connected, so the
+    pull is seen from its start); events are applied and frames published meanwhile.
     """
 
     def __init__(self, scene: str | None = None, overrides: list[str] | dict | None = None, *,
-                 realtime: bool = True, frame_hz: float = 30.0, playing: bool = True):
+                 realtime: bool = True, frame_hz: float = 30.0, playing: bool = True, waiting: bool = False):
         self.realtime = realtime
         self.frame_interval_s = 1.0 / frame_hz
         self.first_scene = scene or "one_pinch"
@@ -156,12 +167,16 @@ class SimulationRunner:
         scenes = tuple(list_scenes())
         if self.first_scene not in scenes:
             scenes = scenes + (self.first_scene,)  # a scene given as a file path
-        resolution = given["cloth"]["resolution"] if "cloth.resolution" in self.base_overrides else DEFAULT_RESOLUTION
+        # The finest resolution that plays in real time with the scene's integrator (its measured cost).
+        resolution = (given["cloth"]["resolution"] if "cloth.resolution" in self.base_overrides
+                      else realtime_resolution(MEASURED_COST_S_PER_S.get(given["solver"]["integrator"])))
         values = {
             "scene": self.first_scene,
             "integrator": given["solver"]["integrator"],
             "resolution": resolution,
             "colouring": MODES[0],
+            "pressure_scale": PRESSURE_SCALES[0],
+            "follow_camera": True,
             "playing": playing,
             "click_places_pinch": True,
             **_values_from_scene(given),
@@ -171,11 +186,12 @@ class SimulationRunner:
         self.points = [list(p) for p in given["pull"]["points"]]
         self._file_kind = raw["object"]["kind"]
         self.message = ""
+        self.waiting = waiting
         self._model_serial = 0
         self._serial = 0
         self._lock = threading.Lock()
         self._frame: Frame | None = None
-        self._history: deque = deque(maxlen=3000)  # (t_s, gap_cm3, pressure_kpa)
+        self._history: deque = deque(maxlen=3000)  # (t_s, gap_cm3, P - P_o of the pocket in kPa)
         self._rate: deque = deque(maxlen=200)  # (wall_s, t_s, steps) at each publish
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -201,6 +217,10 @@ class SimulationRunner:
         if self._thread is not None:
             self._thread.join(timeout_s)
 
+    def release(self) -> None:
+        """End the wait at t = 0 (from any thread): the run starts playing from its start."""
+        self.channel.command("release")
+
     @property
     def alive(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
@@ -210,7 +230,7 @@ class SimulationRunner:
             return self._frame
 
     def history(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Time (s), gap volume (cm³) and pocket pressure (kPa) since the last restart."""
+        """Time (s), gap volume (cm³) and the pocket's P - P_o (kPa) since the last restart."""
         with self._lock:
             h = np.array(self._history, float).reshape(-1, 3)
         return h[:, 0], h[:, 1], h[:, 2]
@@ -252,6 +272,9 @@ class SimulationRunner:
         m = self.sim.model
         self._object_mesh = object_mesh(m)
         _, self._eu, self._ev = m.collider.frame(m.size_m)
+        self._scene_scale = scene_scale(m)
+        self._gap_max_mm = gap_scale_mm(float(self.applied["pull_height_cm"]) / 100.0)
+        self._profile = ProfileLine(m)
 
     def _compatible(self, old, new) -> bool:
         """Can the running state carry over to ``new`` (same points, pinches and effects)?"""
@@ -271,7 +294,7 @@ class SimulationRunner:
                     self._apply(events)
                     next_publish = 0.0
                 now = time.perf_counter()
-                if self.applied["playing"]:
+                if self.applied["playing"] and not self.waiting:
                     lag = self._anchor[1] + (now - self._anchor[0]) - self.sim.state.t_s
                     if not self.realtime or lag > 0:
                         self._step_once()
@@ -339,6 +362,10 @@ class SimulationRunner:
                     self._anchor = (time.perf_counter(), self.sim.state.t_s)
                     if not self.sim.finite:
                         need("restart")
+            elif e.name == "release":
+                if self.waiting:
+                    self.waiting = False
+                    self._anchor = (time.perf_counter(), self.sim.state.t_s)
             elif e.name == "reset":
                 need("restart")
             elif e.name == "step":
@@ -426,7 +453,10 @@ class SimulationRunner:
             return
         m, s = sim.model, sim.state
         x = s.x.copy()
-        dp_kpa = -np.asarray(sim.pressure_difference_pa(), float) / 1000.0
+        pressure_pa = pressure_on_cloth_pa(m, s)
+        dist_m, cloth_h_m = self._profile.cloth(x)
+        surface_h_m = self._profile.surface_at(dist_m)
+        profile_cm = (dist_m * 100.0, cloth_h_m * 100.0, None if surface_h_m is None else surface_h_m * 100.0)
         if m.collider.kind != "none" and self.applied["colouring"] == "gap height":  # only when shown
             gap_mm = np.asarray(m.collider.query(x)[0], float) * 1000.0
         else:
@@ -439,23 +469,26 @@ class SimulationRunner:
                 self._rate.popleft()
             w0, t0, n0 = self._rate[0]
             dt_wall = now - w0
-            playing = bool(self.applied["playing"])
+            playing = bool(self.applied["playing"]) and not self.waiting
             sps = (s.steps - n0) / dt_wall if dt_wall > 0.2 and playing else 0.0
             rtf = (s.t_s - t0) / dt_wall if dt_wall > 0.2 and playing else 0.0
             if not self._history or s.t_s > self._history[-1][0]:
-                self._history.append((s.t_s, summary["gap_volume_cm3"], summary["pocket_pressure_pa"] / 1000.0))
+                self._history.append((s.t_s, summary["gap_volume_cm3"],
+                                      (summary["pocket_pressure_pa"] - m.atmospheric_pressure_pa) / 1000.0))
             self._serial += 1
             self._frame = Frame(
                 serial=self._serial, model_serial=self._model_serial, vertices=x,
-                faces=np.asarray(m.triangles), uv=np.asarray(m.uv), dp_kpa=np.nan_to_num(dp_kpa),
+                faces=np.asarray(m.triangles), uv=np.asarray(m.uv), pressure_pa=np.nan_to_num(pressure_pa),
                 gap_mm=np.nan_to_num(np.maximum(gap_mm, 0.0)), touching=s.touching.copy(),
                 pinch_positions=np.array([x[p.indices].mean(axis=0) for p in m.pinches]).reshape(-1, 3),
                 summary=summary, steps_per_s=sps, realtime_factor=rtf, playing=playing,
                 message=self.message, up=np.asarray(m.up, float), eu=np.asarray(self._eu, float),
                 ev=np.asarray(self._ev, float), size_m=m.size_m, object_mesh=self._object_mesh, n=m.n,
+                scene_scale=self._scene_scale, gap_max_mm=self._gap_max_mm, profile_cm=profile_cm, waiting=self.waiting,
+                atmospheric_pa=float(m.atmospheric_pressure_pa),
             )
 
 
 __all__ = ["SimulationRunner", "Frame", "ControlError", "settings", "RESOLUTIONS", "DEFAULT_RESOLUTION",
-           "MEASURED_COST_S_PER_S",
+           "MEASURED_COST_S_PER_S", "REALTIME_BUDGET", "realtime_resolution",
            "PINCH_MODES", "OBJECTS", "FRAME_S"]

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import math
 import sys
 import threading
 import time
@@ -19,16 +20,24 @@ import warnings
 
 import numpy as np
 
-from .colour import MODES, colorbar_image, nice_ceiling, vertex_colors
+from wetcloth.colour import legend_line
+from wetcloth.render import OBJECT_RGB
+from wetcloth.render import colorbar_image as pressure_colorbar
+
+from .colour import MODES, PRESSURE_SCALES, colorbar_image, pressure_scale, vertex_colors
 from .control import ControlError
 from .glb import incidence, mesh_glb
 from .picking import ray_hit_uv
-from .runner import MEASURED_COST_S_PER_S, RESOLUTIONS, SimulationRunner
+from .runner import (MEASURED_COST_S_PER_S, REALTIME_BUDGET, RESOLUTIONS, START_DELAY_S, SimulationRunner,
+                     realtime_resolution)
 
-PLOT_HZ = 4.0  # the uPlot chart is redrawn this often
+PLOT_HZ = 4.0  # the uPlot charts are redrawn this often
 PLOT_POINTS = 600  # at most this many samples sent per redraw
-OBJECT_RGB = (0.72, 0.74, 0.76)
 PINCH_RGB = (0.85, 0.1, 0.1)
+SLOW_BELOW = 0.9  # the panel says the real-time factor below this share of real time ...
+SLOW_UNTIL = 0.95  # ... and until it is back above this one
+FOLLOW_S = 0.5  # the camera that follows the cloth looks again this often
+DEFAULT_VIEW = np.array([0.20, -0.27, 0.19])  # from the cloth's centre towards the camera, at the start
 
 
 def _import_viser():
@@ -42,12 +51,16 @@ class App:
     """A viser server around one running simulation.
 
     ``App(scene, overrides)`` raises :class:`wetcloth.SceneError` for a bad scene
-    or override before anything listens. ``host`` defaults to loopback.
+    or override before anything listens. ``host`` defaults to loopback. With
+    ``wait_for_browser`` (the default) the run waits at t = 0 until the first
+    browser has connected and had START_DELAY_S to draw the cloth, so the pull is
+    seen from its start.
     """
 
     def __init__(self, scene: str | None = None, overrides=None, *, host: str = "127.0.0.1", port: int = 8080,
-                 frame_hz: float = 30.0, realtime: bool = True, playing: bool = True, record_button: bool = True):
-        self.runner = SimulationRunner(scene, overrides, realtime=realtime, playing=playing)
+                 frame_hz: float = 30.0, realtime: bool = True, playing: bool = True, record_button: bool = True,
+                 wait_for_browser: bool = True):
+        self.runner = SimulationRunner(scene, overrides, realtime=realtime, playing=playing, waiting=wait_for_browser)
         self.channel = self.runner.channel
         viser = _import_viser()
         self._viser = viser
@@ -64,8 +77,13 @@ class App:
         self._quiet = threading.local()
         self._drag: dict[int, tuple] = {}
         self._model_serial = -1
-        self._scale = {}  # colour scale per mode, grows with what was seen since the last rebuild
         self._incidence = None
+        self._bar_key = None  # what the colour bar image shows now
+        self._slow = False
+        self._last_follow = 0.0
+        self._followed = None  # (centre, radius) the following camera last framed
+        self._views: dict[int, tuple] = {}  # per client: the view direction we last set, and when
+        self._last_profile = 0.0
         self._last_serial = -1
         self._last_version = -1
         self._last_plot = 0.0
@@ -80,6 +98,7 @@ class App:
         self._pinch_nodes: list = []
         self._setup_gui()
         self._setup_scene()
+        self.server.on_client_connect(self._client_connected)
         self.runner.start()
         self._streamer = threading.Thread(target=self._stream, name="wetcloth-streamer", daemon=True)
         self._streamer.start()
@@ -108,9 +127,13 @@ class App:
         # most of each frame (measured: a table receiving shadows held the browser at 1 frame/s).
         s.scene.configure_default_lights(enabled=True, cast_shadow=False)
         s.scene.configure_environment_map(hdri=None)  # image-based lighting: also most of a software frame
-        s.initial_camera.position = (0.20, -0.27, 0.19)
-        s.initial_camera.look_at = (0.0, 0.0, 0.02)
+        # A soft fill from all round, so a fold turned from the lights is grey, not black.
+        s.scene.add_light_hemisphere("/fill", sky_color=(255, 255, 255), ground_color=(120, 120, 120), intensity=0.6)
         frame = self.runner.latest()
+        centre, radius = cloth_view(frame)
+        position, look_at = camera_pose(centre, radius, DEFAULT_VIEW, math.radians(75.0), 1.4)
+        s.initial_camera.position = tuple(position)
+        s.initial_camera.look_at = tuple(look_at)
         # Each new GLB is a new material; when the browser disposes of the last one using a
         # shader program it frees the program, and the next frame compiles it again (hundreds of
         # ms in software WebGL: measured 1 frame/s at 25 GLB updates/s). A degenerate triangle
@@ -135,17 +158,10 @@ class App:
         if self._incidence is None or self._incidence.shape != (len(f.vertices), len(f.faces)):
             self._incidence = incidence(f.faces, len(f.vertices))
         mode = self.channel.get("colouring")
-        values = {"pressure difference": f.dp_kpa, "gap height": f.gap_mm}.get(mode)
-        scale = (0.0, 1.0)
-        if values is not None:
-            # From 0 (or below, for a pocket above atmospheric pressure) to the largest value seen
-            # since the last rebuild, rounded to a readable number: the legend does not flicker.
-            lo0, hi0 = self._scale.get(mode, (0.0, 1.0 if mode == "pressure difference" else 5.0))  # kPa, mm
-            lo = min(lo0, -nice_ceiling(-float(np.min(values))) if np.min(values) < 0 else 0.0)
-            hi = max(hi0, nice_ceiling(float(np.max(values))) if np.max(values) > 0 else 0.0)
-            scale = self._scale[mode] = (lo, hi)
-        rgb = vertex_colors(mode, values, f.touching, scale, len(f.vertices))
-        self._legend_for(mode, scale)
+        scale = pressure_scale(self.channel.get("pressure_scale"), f.scene_scale)  # fixed for the run
+        rgb = vertex_colors(mode, pressure_pa=f.pressure_pa, scale=scale, gap_mm=f.gap_mm, gap_max_mm=f.gap_max_mm,
+                            touching=f.touching, n=len(f.vertices))
+        self._legend_for(mode, scale, f.gap_max_mm)
         return mesh_glb(f.vertices, f.faces, rgb, vertex_faces=self._incidence)
 
     def _redraw_model(self, f) -> None:
@@ -207,33 +223,58 @@ class App:
 
     def _setup_gui(self) -> None:
         g = self.server.gui
-        uplot = self._viser.uplot
         v = self.channel.values()
         g.add_markdown("**wetcloth**: pull a wet cloth off the table. Drag the red pinch's arrows, "
                        "or move *Pull height*; click the cloth to move the pinch there.")
         self.status = g.add_markdown("")
+        self.run_buttons = g.add_button_group("Run", ("Play", "Pause", "Step", "Reset"),
+                                              hint="Step: 1/60 s, paused. Reset: back to the start shape (t = 0)")
+
+        @self.run_buttons.on_click
+        def _(event) -> None:
+            self.run_command(event.target.value)
+
         with g.add_folder("Readouts"):
             self.readouts = {
                 "t": g.add_number("Simulated time (s)", 0.0, step=0.001, disabled=True),
-                "sps": g.add_number("Steps per second", 0, step=1, disabled=True),
-                "rtf": g.add_number("Real-time factor", 0.0, step=0.01, disabled=True),
+                "rtf": g.add_number("Real-time factor", 0.0, step=0.01, disabled=True, visible=False),
+                "sps": g.add_number("Steps per second", 0, step=1, disabled=True, visible=False),
                 "gap": g.add_number("Gap volume (cm³)", 0.0, step=0.01, disabled=True),
-                "p": g.add_number("Pocket pressure (kPa)", 101.33, step=0.01, disabled=True),
+                "p": g.add_number("Pocket pressure P − P_o (kPa)", 0.0, step=0.01, disabled=True),
                 "f": g.add_number("Pull force (N)", 0.0, step=0.001, disabled=True),
                 "h": g.add_number("Pinch height (cm)", 0.0, step=0.01, disabled=True),
             }
             self.plot = g.add_uplot(
-                data=(np.zeros(2), np.zeros(2), np.full(2, 101.325)),
+                data=(np.zeros(2), np.zeros(2), np.zeros(2)),
                 series=(
                     {"label": "t (s)"},
                     {"label": "Gap volume (cm³)", "stroke": "#1f77b4", "width": 2, "scale": "cm3"},
-                    {"label": "Pocket pressure (kPa)", "stroke": "#d62728", "width": 2, "scale": "kPa"},
+                    {"label": "Pocket P − P_o (kPa)", "stroke": "#d62728", "width": 2, "scale": "kPa"},
                 ),
                 scales={"x": {"time": False, "auto": True}, "cm3": {"auto": True}, "kPa": {"auto": True}},
                 axes=({"label": "simulated time (s)"}, {"scale": "cm3", "label": "cm³"},
                       {"scale": "kPa", "side": 1, "label": "kPa"}),
                 title="Gap volume and pocket pressure", aspect=1.4,
             )
+        with g.add_folder("Profile through the pinch"):
+            f = self.runner.latest()
+            dist, cloth, surface = f.profile_cm
+            self.profile = g.add_uplot(
+                data=(dist, cloth, surface if surface is not None else np.zeros_like(dist)),
+                series=(
+                    {"label": "distance (cm)"},
+                    {"label": "cloth (cm)", "stroke": "#2166ac", "width": 2, "scale": "cm"},
+                    {"label": "object (cm)", "stroke": "#9c7a4a", "width": 2, "dash": [6, 4], "scale": "cm"},
+                ),
+                scales={"x": {"time": False, "auto": True}, "cm": {"auto": True}},
+                axes=({"label": "distance from the pinch (cm)"}, {"scale": "cm", "label": "height (cm)"}),
+                title="Side view: the cloth along a line through the pinch", aspect=1.6,
+            )
+        with g.add_folder("Camera"):
+            frame_button = g.add_button("Frame the cloth", hint="Point the camera at the whole cloth and its pinches")
+            frame_button.on_click(lambda event: self.frame_the_cloth([event.client] if event.client else None))
+            self._bind("follow_camera", g.add_checkbox("Camera follows the cloth", v["follow_camera"],
+                                                       hint="Re-frame when the cloth moves out of the view"))
         with g.add_folder("Pull"):
             self._bind("pull_height_cm", g.add_slider("Pull height (cm)", min=0.0, max=30.0, step=0.5,
                                                       initial_value=v["pull_height_cm"]))
@@ -259,22 +300,28 @@ class App:
                                                     hint="Points per side; a change restarts the scene"),
                        to_value=int, to_gui=str)
             self.cost_note = g.add_markdown("")
-            play, pause = g.add_button("Play"), g.add_button("Pause")
-            step, reset = g.add_button("Step"), g.add_button("Reset")
-            play.on_click(lambda _: self.channel.set("playing", True))
-            pause.on_click(lambda _: self.channel.set("playing", False))
-
-            def do_step(_):
-                self.channel.set("playing", False)
-                self.channel.command("step")
-
-            step.on_click(do_step)
-            reset.on_click(lambda _: self.channel.command("reset"))
         with g.add_folder("Colouring"):
             self._bind("colouring", g.add_dropdown("Colouring", MODES, initial_value=v["colouring"]))
+            self._bind("pressure_scale", g.add_dropdown("Pressure scale", PRESSURE_SCALES,
+                                                        initial_value=v["pressure_scale"],
+                                                        hint="Fixed for the run: the scene's, or one of these"))
             self.colorbar = g.add_image(colorbar_image(), label=None)
             self.legend = g.add_markdown("")
         self.record_controls = self._record(self, g) if self._record is not None else None
+
+    def run_command(self, name: str) -> None:
+        """What the Run buttons do: Play, Pause, Step (1/60 s, then paused) or Reset (back to t = 0)."""
+        if name == "Play":
+            self.channel.set("playing", True)
+        elif name == "Pause":
+            self.channel.set("playing", False)
+        elif name == "Step":
+            self.channel.set("playing", False)
+            self.channel.command("step")
+        elif name == "Reset":
+            self.channel.command("reset")
+        else:
+            self._note = f"Run = {name!r} is not allowed: expected Play, Pause, Step or Reset"
 
     def _bind(self, name: str, handle, to_value=lambda x: x, to_gui=lambda x: x) -> None:
         """Wire a GUI input to a control: validate, queue, and write back a clamped or refused value."""
@@ -308,22 +355,73 @@ class App:
     _note = ""
     _legend_text = None
 
-    def _legend_for(self, mode: str, scale: tuple[float, float]) -> None:
-        lo, hi = scale
-        if mode == "pressure difference":
-            text = (f"Pressure difference P_o − P_pocket across the cloth: **{lo:g} kPa** (dark) to "
-                    f"**{hi:g} kPa** (yellow); zero off sealed pockets"
-                    + (", below zero where a pocket is above atmospheric pressure." if lo < 0 else "."))
+    def _legend_for(self, mode: str, scale, gap_max_mm: float) -> None:
+        if mode == MODES[0]:
+            text = legend_line(scale)
+            bar = ("pressure", scale)
         elif mode == "gap height":
-            text = f"Gap between cloth and object: **{lo:g} mm** (dark) to **{hi:g} mm** (yellow)."
+            text = (f"Gap between cloth and object: **0 mm** (dark) to **{gap_max_mm:g} mm** (yellow), fixed from "
+                    "the pull height when the scene was built.")
+            bar = ("gap",)
         elif mode == "contact / lifted":
-            text = "Blue: touching the object. Orange: lifted."
+            text, bar = "Blue: touching the object. Orange: lifted.", None
         else:
-            text = "No colouring."
+            text, bar = "No colouring.", None
+        if bar != self._bar_key:
+            self._bar_key = bar
+            if bar is not None:
+                self.colorbar.image = pressure_colorbar(scale, 320, 64) if bar[0] == "pressure" else colorbar_image()
+            self.colorbar.visible = bar is not None
         if text != self._legend_text:
             self._legend_text = text
             self.legend.content = text
-            self.colorbar.visible = mode in ("pressure difference", "gap height")
+
+    # --- camera ---
+
+    def frame_the_cloth(self, clients=None) -> None:
+        """Point each client's camera (default: all) at the cloth, from where it looks now, at a distance that
+        holds the whole cloth and its pinches."""
+        f = self.runner.latest()
+        centre, radius = cloth_view(f)
+        self._followed = (centre, radius)
+        for client in (clients if clients is not None else list(self.server.get_clients().values())):
+            cam = client.camera
+            mine = self._views.get(client.client_id)
+            try:
+                fov, aspect = float(cam.fov), float(cam.aspect)
+                # The direction the user looks from, unless the camera has not reported since we last moved it
+                # (its position and look-at may then be half updated).
+                if mine is not None and float(cam.update_timestamp) <= mine[1] + 0.3:
+                    view = mine[0]
+                else:
+                    view = np.asarray(cam.position, float) - np.asarray(cam.look_at, float)
+            except Exception:  # noqa: BLE001 -- a client whose camera has not reported yet
+                view, fov, aspect = DEFAULT_VIEW, math.radians(75.0), 1.4
+            position, look_at = camera_pose(centre, radius, view, fov, aspect)
+            with client.atomic():
+                cam.position = tuple(position)
+                cam.look_at = tuple(look_at)  # after the position: setting it moves look_at too
+            self._views[client.client_id] = (position - look_at, time.time())
+
+    def _follow(self, f) -> None:
+        """The following camera: re-frame when the cloth has moved or grown well out of the last framing."""
+        now = time.perf_counter()
+        if now - self._last_follow < FOLLOW_S or not self.channel.get("follow_camera"):
+            return
+        self._last_follow = now
+        centre, radius = cloth_view(f)
+        if self._followed is not None:
+            c0, r0 = self._followed
+            if np.linalg.norm(centre - c0) < 0.2 * r0 and 0.8 * r0 < radius < 1.25 * r0:
+                return
+        self.frame_the_cloth()
+
+    def _client_connected(self, client) -> None:
+        if self.runner.waiting and not getattr(self, "_release_timer", None):
+            # The first browser: give it a moment to draw the start shape, then start the run.
+            self._release_timer = threading.Timer(START_DELAY_S, self.runner.release)
+            self._release_timer.daemon = True
+            self._release_timer.start()
 
     # --- streaming ---
 
@@ -350,8 +448,6 @@ class App:
         new_frame = f.serial != self._last_serial
         self._last_serial = f.serial
         model_changed = f.model_serial != self._model_serial
-        if model_changed:
-            self._scale = {}
         glb = self._cloth_glb(f)
         with self.server.atomic():
             if model_changed:
@@ -367,6 +463,8 @@ class App:
             self._show_readouts(f)
         if new_frame:
             self.frames_sent += 1
+        if new_frame:
+            self._follow(f)
         now = time.perf_counter()
         if now - self._last_plot > 1.0 / PLOT_HZ:
             self._last_plot = now
@@ -374,11 +472,13 @@ class App:
             if len(t) >= 2:
                 k = max(1, len(t) // PLOT_POINTS)
                 self.plot.data = (t[::k], gap[::k], p[::k])
+            dist, cloth, surface = f.profile_cm
+            self.profile.data = (dist, cloth, surface if surface is not None else np.zeros_like(dist))
 
     _colouring_seen = None
 
     def _dirty(self) -> bool:
-        mode = self.channel.get("colouring")
+        mode = (self.channel.get("colouring"), self.channel.get("pressure_scale"))
         if mode != self._colouring_seen:
             self._colouring_seen = mode
             return True
@@ -394,31 +494,48 @@ class App:
                 r[key].value = value
 
         put("t", s["t_s"], 3)
-        put("sps", round(f.steps_per_s), 0)
-        put("rtf", f.realtime_factor, 2)
         put("gap", s["gap_volume_cm3"], 2)
-        put("p", s["pocket_pressure_pa"] / 1000.0, 2)
+        put("p", (s["pocket_pressure_pa"] - f.atmospheric_pa) / 1000.0, 2)
         put("f", s["pull_force_n"], 3)
         put("h", s["pull_height_m"] * 100.0, 2)
+        # The real-time factor only when it matters: the run plays in slow motion.
+        if f.playing and f.realtime_factor > 0:
+            self._slow = f.realtime_factor < (SLOW_UNTIL if self._slow else SLOW_BELOW)
+        elif not f.playing:
+            self._slow = False
+        for key in ("rtf", "sps"):
+            if r[key].visible != self._slow:
+                r[key].visible = self._slow
+        if self._slow:
+            put("rtf", f.realtime_factor, 2)
+            put("sps", round(f.steps_per_s), 0)
         if f.message or self._note:
             text = f.message or self._note
+        elif f.waiting:
+            text = "Starting: the pull begins once this page has drawn the cloth."
         elif not f.playing:
-            text = "Paused."
-        elif f.realtime_factor and f.realtime_factor < 0.95:
-            text = (f"Slow motion: {f.realtime_factor:.2f} × real time (the solver cannot keep up at this "
-                    "resolution; pick a smaller one or a faster integrator).")
+            text = "Paused: press Play."
+        elif self._slow:
+            integrator = self.channel.get("integrator")
+            fits = realtime_resolution(MEASURED_COST_S_PER_S.get(integrator))
+            resolution = int(self.channel.get("resolution"))
+            why = (f"resolution {fits} is the finest that plays in real time with {integrator} on two cores"
+                   if resolution > fits else "this machine is busier or slower than the one the cost table was "
+                   "measured on")
+            text = f"Slow motion: {f.realtime_factor:.2f} × real time ({why})."
         else:
-            text = "Running in real time."
+            text = "Playing in real time."
         if self.status.content != text:
             self.status.content = text
 
     def _cost_text(self, integrator: str) -> str:
         costs = MEASURED_COST_S_PER_S.get(integrator)
         if not costs:
-            return f"No measured cost for {integrator}: watch the real-time factor."
+            return f"No measured cost for {integrator}: the panel says when it plays in slow motion."
         cells = ", ".join(f"{r}: {c:.2g}" for r, c in sorted(costs.items()))
-        return (f"Wall seconds per simulated second with {integrator} (measured on two cores; below 1 runs "
-                f"in real time): {cells}")
+        return (f"Real time up to resolution **{realtime_resolution(costs)}** with {integrator} on two cores with "
+                f"the browser (a cost up to {REALTIME_BUDGET:g}). Wall seconds per simulated second, measured "
+                f"headless: {cells}.")
 
     def _sync_controls(self) -> None:
         """Show values the simulation decided (a new scene's, a refused change undone) in every tab."""
@@ -435,6 +552,27 @@ class App:
             want = to_gui(values[name])
             if handle.value != want:
                 self._set_quietly(handle, want)
+
+
+def cloth_view(f) -> tuple[np.ndarray, float]:
+    """Centre and radius (m) of a sphere holding the frame's cloth and pinches (at least 5 cm)."""
+    pts = np.concatenate([f.vertices, f.pinch_positions.reshape(-1, 3)])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    return 0.5 * (lo + hi), max(0.5 * float(np.linalg.norm(hi - lo)), 0.05)
+
+
+def camera_pose(centre, radius: float, view, fov_rad: float, aspect: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Camera position and look-at that show a sphere of ``radius`` about ``centre``, looking along -``view``,
+    with a vertical field of view ``fov_rad`` and a view ``aspect`` (width / height) wide."""
+    view = np.asarray(view, float)
+    if not (np.isfinite(view).all() and np.linalg.norm(view) > 1e-9):
+        view = DEFAULT_VIEW
+    view = view / np.linalg.norm(view)
+    fov = fov_rad if math.isfinite(fov_rad) and 0.1 < fov_rad < 3.0 else math.radians(75.0)
+    aspect = aspect if math.isfinite(aspect) and 0.1 < aspect < 10.0 else 1.0
+    half = min(0.5 * fov, math.atan(math.tan(0.5 * fov) * aspect))  # the narrower of the two
+    distance = 1.1 * radius / math.sin(half)
+    return np.asarray(centre, float) + distance * view, np.asarray(centre, float)
 
 
 def host_warning(host: str) -> str | None:
@@ -458,7 +596,8 @@ def serve(scene: str | None = None, overrides=None, *, host: str = "127.0.0.1", 
         app = App(scene, overrides, host=host, port=port)
     except OSError as e:
         raise UserError(f"--host {host} --port {port}: cannot listen there ({e.strerror or e})") from None
-    print(f"wetcloth app: serving at {app.url}  (Ctrl-C stops)", flush=True)
+    print(f"wetcloth app: serving at {app.url}  (the run starts when a browser opens it; Ctrl-C stops)",
+          flush=True)
     try:
         while app.runner.alive:
             time.sleep(0.5)

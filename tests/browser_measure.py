@@ -1,7 +1,7 @@
 """Measure the web app in headless Chromium: mesh frame rate and slider-to-readout latency; take the README screenshot.
 
     python tests/browser_measure.py --resolutions 30,50            # the table in the issue note
-    python tests/browser_measure.py --screenshot docs/app.png      # the README's picture
+    python tests/browser_measure.py --screenshot docs/app.png      # the README's picture (the app's default resolution)
 
 Latency: the default scene with the pull at 0 (the cloth at rest, `Pinch
 height (cm)` reads 0); press ArrowRight on `Pull height (cm)` and time until
@@ -54,8 +54,8 @@ def measure(resolution: int, integrator: str | None, trials: int, context) -> di
             browser.press(page, "Pull height (cm)", "Home")
         raf = page.evaluate(RAF_JS)
         fps = (app.frames_sent - f0) / (time.perf_counter() - w0)
-        rtf = browser.readout(page, "Real-time factor")
-        sps = browser.readout(page, "Steps per second")
+        latest = app.runner.latest()  # the panel shows these only in slow motion
+        rtf, sps = latest.realtime_factor, latest.steps_per_s
         page.close()
         return {"resolution": resolution, "integrator": app.runner.applied["integrator"], "mesh_fps": fps,
                 "browser_fps": raf, "latency_median_s": statistics.median(latencies) if latencies else float("nan"),

@@ -37,7 +37,7 @@ def open_app(context, url: str, timeout_s: float = 60.0):
     """A new tab on the app, once its readouts are there and the software-WebGL toast is closed."""
     page = context.new_page()
     page.goto(url)
-    page.get_by_label("Pocket pressure (kPa)", exact=True).wait_for(timeout=timeout_s * 1000)
+    page.get_by_label("Pocket pressure P − P_o (kPa)", exact=True).wait_for(timeout=timeout_s * 1000)
     close_toasts(page)
     return page
 

@@ -145,7 +145,7 @@ def test_non_finite_state_pauses_and_never_reaches_a_frame(runner):
     assert wait_for(lambda: "non-finite" in runner.latest().message)
     f = runner.latest()
     assert not runner.applied["playing"] and not runner.channel.get("playing")
-    assert np.isfinite(f.vertices).all() and np.isfinite(f.dp_kpa).all()
+    assert np.isfinite(f.vertices).all() and np.isfinite(f.pressure_pa).all()
     assert runner.alive
     runner.channel.command("reset")
     runner.channel.set("playing", True)
@@ -201,7 +201,7 @@ def test_channel_queues_nothing_for_an_unchanged_value():
     ch = ControlChannel(settings(("one_pinch",), ("implicit",)), {
         "scene": "one_pinch", "object": "plane", "wetness": 0.5, "air_volume_cm3": 0.0, "pull_height_cm": 5.0,
         "pinch_mode": "one point", "integrator": "implicit", "resolution": 12, "colouring": "none",
-        "playing": True, "click_places_pinch": True})
+        "pressure_scale": "from the scene", "follow_camera": True, "playing": True, "click_places_pinch": True})
     ch.set("wetness", 0.5)
     assert ch.drain() == []
     ch.set("wetness", 0.7)
@@ -386,7 +386,7 @@ def test_record_button_records_a_copy_while_the_simulation_goes_on(tmp_path, mon
     from wetcloth_app.server import App
 
     monkeypatch.chdir(tmp_path)
-    app = App("one_pinch", {"cloth.resolution": 6}, port=0)
+    app = App("one_pinch", {"cloth.resolution": 6}, port=0, wait_for_browser=False)
     try:
         rec = app.record_controls
         assert rec is not None, "wetcloth.record exists, so the app has a Record button"
@@ -464,18 +464,107 @@ def test_a_click_on_the_cloth_places_the_pinch_there():
         app.stop()
 
 
-def test_colouring_maps_the_range_onto_the_colour_map_ends():
-    from wetcloth_app.colour import _STOPS, nice_ceiling, vertex_colors
+def test_colouring_is_the_library_convention_on_a_fixed_scale():
+    """The app colours P - P_o with wetcloth.colour's map: white at 0, blue at -limit, clipped beyond; the
+    scale is the scene's or the user's fixed one; the gap height's is fixed from the pull height."""
+    from wetcloth.colour import STOPS, PressureScale
+    from wetcloth_app.colour import MODES, PRESSURE_SCALES, colormap, gap_scale_mm, pressure_scale, vertex_colors
 
-    rgb = vertex_colors("pressure difference", np.array([-2.0, 3.0, 8.0, 100.0]), None, (-2.0, 8.0), 4)
-    np.testing.assert_allclose(rgb[0], _STOPS[0])  # the low end
-    np.testing.assert_allclose(rgb[2], _STOPS[-1])  # the high end
-    np.testing.assert_allclose(rgb[3], _STOPS[-1])  # beyond it: clipped, not wrapped
-    np.testing.assert_allclose(rgb[1], 0.5 * (_STOPS[4] + _STOPS[4]))  # the middle stop of nine
+    scene = PressureScale(5.0, 5.0, "the scene's entry pressure")
+    rgb = vertex_colors(MODES[0], pressure_pa=np.array([0.0, -5000.0, -1e6, 5000.0]), scale=scene, n=4)
+    np.testing.assert_allclose(rgb[0], (1.0, 1.0, 1.0))  # atmospheric: white
+    np.testing.assert_allclose(rgb[1], STOPS[0])  # the suction end
+    np.testing.assert_allclose(rgb[2], STOPS[0])  # beyond it: clipped, not wrapped
+    np.testing.assert_allclose(rgb[3], STOPS[-1])  # overpressure: the red end
+    assert pressure_scale(PRESSURE_SCALES[0], scene) is scene
+    assert pressure_scale("±2 kPa", scene).limit_kpa == 2.0
+    with pytest.raises(ValueError, match="pressure scale = '3 kPa' is not allowed"):
+        pressure_scale("3 kPa", scene)
+    gap = vertex_colors("gap height", gap_mm=np.array([0.0, 50.0, 80.0]), gap_max_mm=gap_scale_mm(0.05), n=3)
+    np.testing.assert_allclose(gap, colormap(np.array([0.0, 1.0, 1.0])))
+    assert gap_scale_mm(0.0) == 10.0  # at least 1 cm
     touching = np.array([True, False])
-    c = vertex_colors("contact / lifted", None, touching, (0, 1), 2)
+    c = vertex_colors("contact / lifted", touching=touching, n=2)
     assert not np.allclose(c[0], c[1])
-    assert [nice_ceiling(x) for x in (0.7, 1.0, 1.3, 2.2, 3.0, 7.0, 0.042)] == [1.0, 1.0, 2.0, 2.5, 5.0, 10.0, 0.05]
+
+
+def test_the_default_resolution_is_the_finest_that_plays_in_real_time_by_the_cost_table():
+    from wetcloth_app.runner import (DEFAULT_INTEGRATOR, DEFAULT_RESOLUTION, FALLBACK_RESOLUTION,
+                                     MEASURED_COST_S_PER_S, REALTIME_BUDGET, realtime_resolution)
+
+    table = MEASURED_COST_S_PER_S[DEFAULT_INTEGRATOR]
+    assert DEFAULT_RESOLUTION == realtime_resolution(table)
+    assert table[DEFAULT_RESOLUTION] <= REALTIME_BUDGET
+    assert all(c > REALTIME_BUDGET for r, c in table.items() if r > DEFAULT_RESOLUTION)
+    faster = {r: c / 10.0 for r, c in table.items()}  # a faster integrator's table: a finer default
+    assert realtime_resolution(faster) > DEFAULT_RESOLUTION
+    assert realtime_resolution({10: 5.0, 12: 7.0}) == 10  # nothing plays in real time: the coarsest
+    assert realtime_resolution(None) == FALLBACK_RESOLUTION
+    r = SimulationRunner("one_pinch", [], playing=False)
+    assert r.applied["resolution"] == DEFAULT_RESOLUTION and r.sim.model.n == DEFAULT_RESOLUTION
+
+
+def test_a_waiting_run_stays_at_t_zero_until_released_and_applies_events_meanwhile():
+    r = SimulationRunner("one_pinch", SMALL, realtime=False, waiting=True)
+    try:
+        r.start()
+        r.channel.set("pull_height_cm", 9.0)
+        assert wait_for(lambda: r.sim.control.pull_height_m == 0.09)
+        time.sleep(0.3)
+        assert r.sim.state.t_s == 0.0 and r.latest().waiting and not r.latest().playing
+        r.release()
+        assert wait_for(lambda: r.sim.state.t_s > 0.05)
+        assert not r.latest().waiting
+        r.channel.command("reset")  # a reset starts again at once: somebody is watching
+        assert wait_for(lambda: 0.0 < r.sim.state.t_s)
+    finally:
+        r.stop()
+
+
+def test_the_app_starts_the_run_when_its_first_browser_connects():
+    from wetcloth_app.runner import START_DELAY_S
+    from wetcloth_app.server import App
+
+    app = App("one_pinch", SMALL, port=0, record_button=False, realtime=False)
+    try:
+        time.sleep(1.0)
+        assert app.runner.sim.state.t_s == 0.0, "the run started with nobody watching"
+        app._client_connected(None)  # what viser calls when a browser connects
+        time.sleep(0.5 * START_DELAY_S)
+        assert app.runner.sim.state.t_s == 0.0  # the page is given time to draw the start shape
+        assert wait_for(lambda: app.runner.sim.state.t_s > 0.05, 10.0 + START_DELAY_S)
+    finally:
+        app.stop()
+
+
+def test_the_camera_pose_holds_the_cloth_and_the_profile_follows_the_pinch():
+    from wetcloth_app.profile import ProfileLine
+    from wetcloth_app.server import camera_pose, cloth_view
+
+    from wetcloth import Simulation
+
+    sim = Simulation.from_scene("sphere_drape", {"cloth.resolution": 10})
+    line = ProfileLine(sim.model)
+    s = np.linspace(-0.05, 0.05, 5)
+    # The sphere's top below the line: its centre's height plus sqrt(r^2 - s^2), from the reference point.
+    c, r = sim.model.collider.center, sim.model.collider.radius
+    want = c[2] + np.sqrt(r * r - s * s) - sim.model.ref_point[2]
+    np.testing.assert_allclose(line.surface_at(s), want, atol=1e-4)  # interpolated between samples 3 mm apart
+    dist, height = line.cloth(sim.state.x)
+    assert dist.min() == pytest.approx(-0.15, abs=1e-9) and dist.max() == pytest.approx(0.15, abs=1e-9)
+    np.testing.assert_allclose(height, sim.state.x[0, 2] - sim.model.ref_point[2], atol=1e-9)  # flat at the start
+    table = ProfileLine(Simulation.from_scene("one_pinch", {"cloth.resolution": 8}).model)
+    np.testing.assert_allclose(table.surface_at(s), 0.0, atol=1e-6)
+    assert ProfileLine(Simulation.from_scene("one_pinch", {"cloth.resolution": 8, "object.kind": "none"}).model
+                       ).surface_at(s) is None
+    from types import SimpleNamespace
+
+    f = SimpleNamespace(vertices=sim.state.x + [0.0, 0.0, 0.3], pinch_positions=np.zeros((0, 3)))
+    centre, radius = cloth_view(f)
+    position, look_at = camera_pose(centre, radius, (1.0, -1.0, 1.0), np.radians(75.0))
+    np.testing.assert_allclose(look_at, centre)
+    assert np.linalg.norm(position - centre) * np.sin(np.radians(37.5)) > radius  # the whole cloth in view
+    assert centre[2] == pytest.approx(sim.state.x[:, 2].mean() + 0.3, abs=0.01)  # it follows a lifted cloth
 
 
 def test_a_handle_a_user_just_moved_is_not_overwritten_by_a_stale_sync():
