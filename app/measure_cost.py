@@ -1,9 +1,11 @@
 """How much wall time one simulated second costs per resolution: where the app can run in real time.
 
 ``python -m wetcloth_app.measure_cost [--integrator NAME ...] [--resolutions 12,16,20] [--seconds 0.3]``
-prints a table (default scene one_pinch, pulled as in the app). A cost below 1 s
-per simulated s means the app holds real time at that resolution on this
-machine; the app starts at the scene files' own resolution, 30, where xpbd holds it (README, "App").
+prints a table (default scene one_pinch, pulled as in the app) and, per integrator,
+the finest resolution within REALTIME_BUDGET (the share of real time the
+simulation may take with a browser on the same two cores). Copy the table into
+runner.MEASURED_COST_S_PER_S: the app's default resolution is chosen from it
+(runner.realtime_resolution), so a faster integrator's table moves the default.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import time
 from wetcloth import Simulation
 from wetcloth.solvers import SOLVERS
 
-from .runner import RESOLUTIONS
+from .runner import REALTIME_BUDGET, RESOLUTIONS, realtime_resolution
 
 
 def cost_s_per_s(scene: str, resolution: int, integrator: str | None, seconds: float) -> float:
@@ -41,9 +43,14 @@ def main(argv=None) -> int:
     print(f"wall s per simulated s, scene {args.scene}, {args.seconds:g} s simulated after 0.02 s warm-up")
     print("| resolution | " + " | ".join(n or "scene default" for n in names) + " |")
     print("|---" * (len(names) + 1) + "|")
+    costs = {n: {} for n in names}
     for r in res:
-        cells = [f"{cost_s_per_s(args.scene, r, n, args.seconds):.2f}" for n in names]
-        print(f"| {r} | " + " | ".join(cells) + " |", flush=True)
+        for n in names:
+            costs[n][r] = cost_s_per_s(args.scene, r, n, args.seconds)
+        print(f"| {r} | " + " | ".join(f"{costs[n][r]:.2f}" for n in names) + " |", flush=True)
+    for n in names:
+        print(f"{n or 'scene default'}: real time (cost <= {REALTIME_BUDGET:g}) up to resolution "
+              f"{realtime_resolution(costs[n])}")
     return 0
 
 
