@@ -315,7 +315,14 @@ def scene_path(name_or_path: str | Path) -> Path:
         return candidate
     if p.is_file():
         return p
-    raise SceneError(f"scene {str(name_or_path)!r} not found: give a file path or one of {', '.join(list_scenes())}")
+    names = ", ".join(list_scenes())
+    if len(p.parts) > 1 or p.suffix:  # given as a path: say so, and what is there instead
+        folder = "this folder" if str(p.parent) == "." else repr(str(p.parent))
+        where = f"no folder {folder}" if not p.parent.is_dir() else f"no {p.name!r} in {folder}"
+        raise SceneError(f"scene file {str(name_or_path)!r} not found ({where}); "
+                         f"a built-in scene is given by its name alone: {names}")
+    raise SceneError(f"scene {str(name_or_path)!r} not found: it is neither a built-in scene ({names}) "
+                     "nor a file in this folder")
 
 
 def list_scenes() -> dict[str, str]:
