@@ -35,7 +35,7 @@ STOPS = np.array([
 SUCTION_RGB = tuple(STOPS[1])  # the colour of strong suction (for tests and docs)
 LABEL = "P − P_o (kPa), suction < 0"  # on every colour bar: the app's, the frames', the figures'
 DEFAULT_LIMIT_KPA = 1.0  # a scene without sealed air: every point reads 0
-LINEAR_KPA_UNCAPPED = 1.0  # a sealed scene without an entry pressure: linear to 1 kPa, logarithmic to vacuum
+LINEAR_KPA_UNCAPPED = 0.1  # a sealed scene without an entry pressure: linear to 0.1 kPa, logarithmic to vacuum
 
 
 def map_rgb(t: np.ndarray) -> np.ndarray:
@@ -133,7 +133,7 @@ def scene_scale(model, limit_kpa: float | None = None) -> PressureScale:
 
     The capillary entry pressure (``air.entry_pressure_pa``) bounds the suction when it is finite;
     a sealed scene without one can reach a vacuum, so its scale runs to P_o, logarithmic past
-    1 kPa (a dome's hundreds of pascals stay visible); a scene without sealed air shows 0 everywhere.
+    0.1 kPa (a dome's hundreds of pascals stay visible); a scene without sealed air shows 0 everywhere.
     Raises ValueError naming the setting for a limit that is not a finite number > 0.
     """
     if limit_kpa is not None:
@@ -154,8 +154,8 @@ def data_scale(variants_pa) -> PressureScale:
     """One scale for figures that compare runs: symmetric, from the largest |P - P_o| of all of them.
 
     ``variants_pa`` holds, per variant, an iterable of pressure arrays (Pa). When the weakest variant's
-    peak is under a twentieth of the strongest's, the scale turns logarithmic past that peak (rounded
-    down), so both show: a near vacuum and a dome at a few hundred pascals in one figure.
+    peak is under a twentieth of the strongest's, the scale turns logarithmic past a tenth of that peak
+    (rounded down), so both show: a near vacuum and a dome at a few hundred pascals in one figure.
     """
     peaks = []
     for arrays in variants_pa:
@@ -167,7 +167,7 @@ def data_scale(variants_pa) -> PressureScale:
     limit = nice_up(top)
     weakest = min((p for p in peaks if p > 1e-3), default=top)
     if weakest < limit / 20.0:
-        return PressureScale(limit, nice_down(weakest), "the data of every variant")
+        return PressureScale(limit, nice_down(0.1 * weakest), "the data of every variant")
     return PressureScale(limit, limit, "the data of every variant")
 
 

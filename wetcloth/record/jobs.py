@@ -92,7 +92,7 @@ class Job:
 
     index: int
     name: str  # folder name under DIR
-    label: str  # shown in figure titles and legends
+    label: str  # shown in figure titles and legends: the varied keys' plain names, values and units
     values: dict  # varied key -> value, as validated by the scene schema
     scene: dict | None  # the validated scene (None: record_simulation passes a Simulation)
     duration_s: float
@@ -140,9 +140,11 @@ def make_jobs(planned: list[tuple[dict, dict]], duration_s: float | None, at_s: 
     check_duration(duration_s, "--seconds")
     at = default_times(duration_s) if at_s is None else list(at_s)
     check_times(at, duration_s)
+    from ..render import value_label
+
     jobs = []
     for i, (values, sc) in enumerate(planned):
-        label = ", ".join(f"{k} = {_value_text(v)}" for k, v in values.items()) or "base"
+        label = ", ".join(value_label(k, v) for k, v in values.items()) or "base"  # "Trapped air: 400 cm³"
         name = f"{i:02d}_" + (_slug("_".join(f"{k}={_value_text(v)}" for k, v in values.items())) or "base")
         jobs.append(Job(i, name, label, values, sc, float(duration_s), tuple(at), camera))
     return jobs

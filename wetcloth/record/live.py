@@ -33,8 +33,12 @@ def record_simulation(sim: Simulation, duration_s: float, out_dir, *, at_s=None,
     report = progress or (lambda fraction, message: None)
     report(0.0, "copying the simulation")
     own = copy.deepcopy(sim)
-    job = Job(0, "00_base", "base", {}, None, float(duration_s), tuple(at), Camera())
     t_start = own.state.t_s
+    # Figures give times since the recording's start (as the frames' file names do); the title says where it began.
+    from ..render import time_text
+
+    label = f"Recorded from t = {time_text(t_start)} of the live run" if t_start > 0 else "Recorded from the start"
+    job = Job(0, "00_base", label, {}, None, float(duration_s), tuple(at), Camera())
 
     def sim_progress(fraction: float) -> None:
         report(0.85 * fraction, f"simulating t = {t_start + fraction * duration_s:.3f} s")

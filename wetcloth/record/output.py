@@ -44,7 +44,7 @@ def prepare_out_dir(out: str | Path, force: bool, flag: str = "--out") -> Path:
 def write_variant(out: Path, r: Result) -> None:
     d = out / r.name
     d.mkdir(exist_ok=True)
-    atomic_write(d / "timeseries.csv", csv_text(r.rows))
+    atomic_write(d / "timeseries.csv", csv_text([for_people(row) for row in r.rows]))
     atomic_write(d / "mesh.usdc", r.usd)
     for name, png in r.frames.items():
         atomic_write(d / name, png)
@@ -56,9 +56,20 @@ def summary_rows(results: list[Result]) -> list[dict]:
     for r in results:
         row = {"variant": r.name}
         row.update({k: _csv_value(r.values.get(k, "")) for k in keys})
-        row.update({k: v for k, v in r.summary.items() if k not in NOT_IN_SUMMARY})
+        row.update({k: v for k, v in for_people(r.summary).items() if k not in NOT_IN_SUMMARY})
         rows.append(row)
     return rows
+
+
+TIME_DECIMALS = 9  # a nanosecond: far below any step, and t_s reads 1.5, not 1.4999999999999996
+
+
+def for_people(row: dict) -> dict:
+    """A summary row with its time rounded where it is written for people (the sum of steps is not exact)."""
+    t = row.get("t_s")
+    if isinstance(t, float) and math.isfinite(t):
+        row = dict(row, t_s=round(t, TIME_DECIMALS) + 0.0)
+    return row
 
 
 def _csv_value(v):
@@ -71,13 +82,46 @@ def write_figures(out: Path, results: list[Result], camera) -> None:
 
     atomic_write(out / "summary.csv", csv_text(summary_rows(results)))
     by_height = all(_height_range(r.rows) > 1e-3 for r in results)
+    x_key = "pull_height_m" if by_height else "t_s"
     series = [{"label": r.label, "rows": r.rows, "atmospheric_pressure_pa": r.atmospheric_pressure_pa} for r in results]
-    atomic_write(out / "curves.png", render.curves_figure(series, x_key="pull_height_m" if by_height else "t_s"))
-    box = np.array([np.min([r.box[0] for r in results], axis=0), np.max([r.box[1] for r in results], axis=0)])
-    norm = render.pressure_norm(max(float(np.max(np.abs(s["dp_pa"]))) for r in results for s in r.snapshots))
-    panels = [[{"x": s["x"], "triangles": r.triangles, "dp_pa": s["dp_pa"], "title": f"{r.label}\n{panel_caption(s)}"}
-               for s in r.snapshots] for r in results]
-    atomic_write(out / "comparison.png", render.comparison_figure(panels, camera=camera, box=box, norm=norm))
+    atomic_write(out / "curves.png", render.curves_figure(series, x_key=x_key, title=curves_title(results, x_key),
+                                                          caption=curves_caption(results, x_key)))
+    # One scale for every panel, symmetric, from the pressures of all variants (logarithmic past the weakest
+    # variant's peak when the variants differ by more than 20 times: a vacuum and a dome both show).
+    norm = render.figure_norm([[s["dp_pa"] for s in r.snapshots] for r in results])
+    panels = [[{"x": s["x"], "triangles": r.triangles, "dp_pa": s["dp_pa"], "objects": r.objects,
+                "title": f"{r.label}\n{panel_caption(s)}"} for s in r.snapshots] for r in results]
+    pts = [p for r in results for p in render.framing_points([s["x"] for s in r.snapshots], r.objects)]
+    frame = render.view_frame(pts, camera)  # one view for every panel, tight on all their cloths
+    atomic_write(out / "comparison.png", render.comparison_figure(panels, camera=camera, norm=norm, frame=frame))
+
+
+def curves_title(results: list[Result], x_key: str) -> str:
+    """``Trapped air compared: gap volume, pocket pressure and pull force against the pull height``."""
+    from ..render import key_label
+
+    keys = list(dict.fromkeys(k for r in results for k in r.values))
+    what = "gap volume, pocket pressure and pull force against the " + (
+        "pull height" if x_key == "pull_height_m" else "time")
+    if not keys:
+        return what[0].upper() + what[1:]
+    return " and ".join(key_label(k)[0] for k in keys) + " compared: " + what
+
+
+def curves_caption(results: list[Result], x_key: str) -> str:
+    """A line under the curves: where lines start off zero, and why (the dome of trapped air lifts the pinch)."""
+    if x_key != "pull_height_m":
+        return "Time since each variant's start; the pocket pressure is P − P_o (suction negative)."
+    notes = []
+    for r in results:
+        h = r.rows[0].get("pull_height_m") if r.rows else None
+        if isinstance(h, (int, float)) and math.isfinite(h) and h > 1e-3:
+            why = ("the dome of trapped air holds the pinch there at the start" if r.initial_air_cm3 > 0
+                   else "the cloth starts that far above the object")
+            name = r.label if r.label != "base" else "The line"
+            notes.append(f"{name} starts at {100 * h:.1f} cm: {why}")
+    head = "The pull height is the pinch's height above the object's surface; the pocket pressure is P − P_o."
+    return head + ("\n" + "; ".join(notes) + "." if notes else "")
 
 
 def _height_range(rows) -> float:

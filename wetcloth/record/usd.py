@@ -29,8 +29,9 @@ def time_codes(t_rel_s) -> list[float]:
 def animated_mesh_bytes(triangles, time_codes, points, dp_pa, *, norm) -> bytes:
     """The cloth as a USD crate file (.usdc): one Mesh whose points are time-sampled, 60 codes per second.
 
-    Each sample also carries ``primvars:pressureDifferencePa`` (P_in - P_o per point) and a
-    ``displayColor`` in the frames' colour map, so a 3-D package shows the suction without a shader.
+    Each sample also carries ``primvars:pressureDifferencePa`` (P - P_o on the cloth per point, suction
+    negative: :func:`wetcloth.colour.pressure_on_cloth_pa`) and a ``displayColor`` in the frames' colour map
+    and scale, so a 3-D package shows the suction without a shader.
     Written in a private temporary folder and returned as bytes: the caller writes the final file.
     """
     from pxr import Sdf, Usd, UsdGeom, Vt
