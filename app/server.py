@@ -114,6 +114,9 @@ class App:
 
     def stop(self) -> None:
         self._stop.set()
+        timer = getattr(self, "_release_timer", None)
+        if timer is not None:
+            timer.cancel()
         self.runner.stop()
         self._streamer.join(5.0)
         self.server.stop()
@@ -254,8 +257,15 @@ class App:
                 scales={"x": {"time": False, "auto": True}, "cm3": {"auto": True}, "kPa": {"auto": True}},
                 axes=({"label": "simulated time (s)"}, {"scale": "cm3", "label": "cm³"},
                       {"scale": "kPa", "side": 1, "label": "kPa"}),
-                title="Gap volume and pocket pressure", aspect=1.4,
+                title="Gap volume and pocket pressure", aspect=1.7,
             )
+        with g.add_folder("Colouring"):
+            self._bind("colouring", g.add_dropdown("Colouring", MODES, initial_value=v["colouring"]))
+            self._bind("pressure_scale", g.add_dropdown("Pressure scale", PRESSURE_SCALES,
+                                                        initial_value=v["pressure_scale"],
+                                                        hint="Fixed for the run: the scene's, or one of these"))
+            self.colorbar = g.add_image(colorbar_image(), label=None)
+            self.legend = g.add_markdown("")
         with g.add_folder("Profile through the pinch"):
             f = self.runner.latest()
             dist, cloth, surface = f.profile_cm
@@ -268,7 +278,7 @@ class App:
                 ),
                 scales={"x": {"time": False, "auto": True}, "cm": {"auto": True}},
                 axes=({"label": "distance from the pinch (cm)"}, {"scale": "cm", "label": "height (cm)"}),
-                title="Side view: the cloth along a line through the pinch", aspect=1.6,
+                title="Side view through the pinch", aspect=1.7,
             )
         with g.add_folder("Camera"):
             frame_button = g.add_button("Frame the cloth", hint="Point the camera at the whole cloth and its pinches")
@@ -300,13 +310,6 @@ class App:
                                                     hint="Points per side; a change restarts the scene"),
                        to_value=int, to_gui=str)
             self.cost_note = g.add_markdown("")
-        with g.add_folder("Colouring"):
-            self._bind("colouring", g.add_dropdown("Colouring", MODES, initial_value=v["colouring"]))
-            self._bind("pressure_scale", g.add_dropdown("Pressure scale", PRESSURE_SCALES,
-                                                        initial_value=v["pressure_scale"],
-                                                        hint="Fixed for the run: the scene's, or one of these"))
-            self.colorbar = g.add_image(colorbar_image(), label=None)
-            self.legend = g.add_markdown("")
         self.record_controls = self._record(self, g) if self._record is not None else None
 
     def run_command(self, name: str) -> None:

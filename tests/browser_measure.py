@@ -75,12 +75,15 @@ def screenshot(path: Path, resolution: int | None, context) -> None:
         ok, waited = browser.wait_until(lambda: browser.readout(page, "Pinch height (cm)") >= 4.9, 300.0, 0.5)
         time.sleep(3.0)
         browser.close_toasts(page)
+        # The panel as it reads when the run keeps up (on a shared machine it may dip below real time a while).
+        steady, _ = browser.wait_until(lambda: page.get_by_text("Playing in real time").count() > 0, 60.0, 0.2)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp.png")
         tmp.write_bytes(browser.screenshot_png(page))
         tmp.replace(path)
         print(f"screenshot {path} (pinch at 5 cm: {ok}, after {waited:.0f} s; resolution "
-              f"{app.runner.applied['resolution']}, {app.runner.applied['integrator']})")
+              f"{app.runner.applied['resolution']}, {app.runner.applied['integrator']}; in real time: {steady}, "
+              f"{app.runner.latest().realtime_factor:.2f} x)")
     finally:
         app.stop()
 
@@ -100,7 +103,7 @@ def main() -> int:
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as pw:
-        size = (1400, 1000) if args.screenshot else (1280, 800)  # the picture shows more of the panel
+        size = (1400, 1300) if args.screenshot else (1280, 800)  # the picture shows the panel down to the side view
         ctx = browser.launch(pw, tempfile.mkdtemp(prefix="wetcloth-chromium-"), *size)
         ctx.set_default_timeout(120_000)
         try:
