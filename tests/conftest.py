@@ -7,7 +7,8 @@ import pytest
 
 from wetcloth import Simulation
 
-INTEGRATORS = ["symplectic", "implicit", "xpbd"]
+INTEGRATORS = ["symplectic", "implicit", "xpbd", "newton"]
+ALL_INTEGRATORS = INTEGRATORS  # (the registry's, wetcloth.solvers.SOLVERS: test_energy checks they agree)
 
 
 def make_sim(scene=None, **overrides) -> Simulation:
@@ -32,15 +33,21 @@ def integrator(request):
     return request.param
 
 
-def pocket_volume_from_mesh(x: np.ndarray, tris: np.ndarray, label: np.ndarray, k: int) -> float:
+def pocket_volume_from_mesh(x: np.ndarray, tris: np.ndarray, label: np.ndarray, k: int, lift_gap_m: float = 5e-4,
+                            opening_m: float = 5e-4) -> float:
     """Gap volume of pocket k over the plane z = 0 computed here from the mesh alone:
     every triangle with a vertex in the pocket contributes its xy-projected area
     times the mean height of its corners (thesis eq. 3.10, exact for a
-    piecewise-linear surface over a plane)."""
+    piecewise-linear surface over a plane), times the rim's share of it: each corner's
+    rise r through the opening above the lift gap counts by s(r) = 10 r^3 - 15 r^4 + 6 r^5,
+    the triangle by 1 - prod (1 - s) (forces/pressure.py, the wet rim's water fills the
+    thinnest gaps)."""
     t = tris[(label[tris] == k).any(axis=1)]
     a, b, c = x[t[:, 0]], x[t[:, 1]], x[t[:, 2]]
     area = 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
-    return float((np.maximum(area, 0.0) * (a[:, 2] + b[:, 2] + c[:, 2]) / 3.0).sum())
+    r = np.clip((np.maximum(x[t][:, :, 2], 0.0) - lift_gap_m) / opening_m, 0.0, 1.0) if opening_m > 0 else np.ones(t.shape)
+    share = 1.0 - np.prod(1.0 - r**3 * (10.0 - 15.0 * r + 6.0 * r * r), axis=1)
+    return float((np.maximum(area, 0.0) * share * np.maximum(x[t][:, :, 2], 0.0).sum(axis=1) / 3.0).sum())
 
 
 def assert_corner_bounded(summary: dict, height_m: float) -> None:

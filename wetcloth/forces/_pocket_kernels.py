@@ -22,6 +22,11 @@ except ImportError:  # pragma: no cover - the SciPy path is used
 
 AVAILABLE = numba is not None
 
+# The mean gap counts a corner's own gap from zero up; at a corner on the object (its gap zero, to
+# within this) the volume's gradient is the one-sided one upwards, the way the corner can move: so the
+# suction's load on a rim point held on the object is in the force, and in its normal force.
+ON_SURFACE_M = 1e-9
+
 if AVAILABLE:
     _jit = numba.njit(cache=True, nogil=True)
 
@@ -102,7 +107,27 @@ if AVAILABLE:
         return label, M
 
     @_jit
-    def prism_terms(x, tris, d, n):
+    def _step(g, lift_gap_m, opening_m):
+        """The rim ramp's smootherstep s(r) = 10 r^3 - 15 r^4 + 6 r^5 of a corner's rise r through the
+        opening (pressure.ramp_share)."""
+        r = min(max((g - lift_gap_m) / opening_m, 0.0), 1.0)
+        return r * r * r * (10.0 + r * (6.0 * r - 15.0))
+
+    @_jit
+    def _step_derivatives(g, lift_gap_m, opening_m):
+        """s, ds/dg and d2s/dg2 of :func:`_step` (zero outside the opening; none without one)."""
+        if opening_m <= 0.0:  # no ramp: every pocket triangle whole
+            return 1.0, 0.0, 0.0
+        r = (g - lift_gap_m) / opening_m
+        if r <= 0.0:
+            return 0.0, 0.0, 0.0
+        if r >= 1.0:
+            return 1.0, 0.0, 0.0
+        return (r * r * r * (10.0 + r * (6.0 * r - 15.0)), 30.0 * r * r * (1.0 - r) * (1.0 - r) / opening_m,
+                60.0 * r * (1.0 - r) * (1.0 - 2.0 * r) / (opening_m * opening_m))
+
+    @_jit
+    def prism_terms(x, tris, d, n, lift_gap_m, opening_m, ramp):
         """Per triangle: projected area onto the object's surface (>= 0) and prism volume, as
         :func:`pressure.prism_terms` computes them in NumPy (the same operations, per triangle)."""
         T = tris.shape[0]
@@ -125,34 +150,91 @@ if AVAILABLE:
             proj = 0.5 * ((u1 * w2 - u2 * w1) * (n0 / norm) + (u2 * w0 - u0 * w2) * (n1 / norm)
                           + (u0 * w1 - u1 * w0) * (n2 / norm))
             area[t] = max(proj, 0.0)
-            vol[t] = area[t] * ((max(d[a], 0.0) + max(d[b], 0.0) + max(d[c], 0.0)) / 3.0)
+            da, db, dc = max(d[a], 0.0), max(d[b], 0.0), max(d[c], 0.0)
+            vol[t] = area[t] * ((da + db + dc) / 3.0)
+            if ramp:
+                vol[t] *= 1.0 - ((1.0 - _step(da, lift_gap_m, opening_m)) * (1.0 - _step(db, lift_gap_m, opening_m))
+                                 * (1.0 - _step(dc, lift_gap_m, opening_m)))
         return area, vol
 
     @_jit
-    def loads(tris, tri_label, grad_pair, n_pairs, d, dp, area_t, lift_gap_m, opening_m, N):
-        """The pressure force's scale per point, the volume gradient's share per (point, pocket)
-        pair and the rim's normal stiffness per point, as :meth:`pressure.AirPockets._loads`
-        computes them in NumPy (the same sums in the same order)."""
+    def loads(x, tris, tri_label, grad_pair, n_pairs, d, n, dp, area_t, lift_gap_m, opening_m, exact, N):
+        """The pressure force per point, the volume gradient per (point, pocket) pair and the rim's
+        normal stiffness per point, as :meth:`pressure.AirPockets._loads` computes them in NumPy
+        (the same operations and sums in the same order)."""
         T = tris.shape[0]
-        point_scale = np.zeros(N)
-        share = np.zeros(n_pairs)
+        force = np.zeros((N, 3))
+        grad = np.zeros((n_pairs, 3))
         rim_k = np.zeros(N)
+        g = np.empty((3, 3))
+        sc = np.empty(3)
+        dsc = np.empty(3)
+        ddsc = np.empty(3)
         for t in range(T):
             dp_t = dp[tri_label[t]]
-            load = area_t[t]
-            if opening_m > 0.0 and dp_t < 0.0:
+            A = area_t[t]
+            if exact:
+                # V_T = w A gbar: w = 1 - prod_c (1 - s(r_c)) the rim's ramp, A the area projected on the
+                # object, gbar the mean gap.
+                a, b, c3 = tris[t, 0], tris[t, 1], tris[t, 2]
+                w = 1.0
+                for c in range(3):
+                    sc[c], dsc[c], ddsc[c] = _step_derivatives(d[tris[t, c]], lift_gap_m, opening_m)
+                    w *= 1.0 - sc[c]
+                w = 1.0 - w
+                n0 = n[a, 0] + n[b, 0] + n[c3, 0]
+                n1 = n[a, 1] + n[b, 1] + n[c3, 1]
+                n2 = n[a, 2] + n[b, 2] + n[c3, 2]
+                norm = max(np.sqrt(n0 * n0 + n1 * n1 + n2 * n2), 1e-15)
+                n0, n1, n2 = n0 / norm, n1 / norm, n2 / norm
+                gbar = (max(d[a], 0.0) + max(d[b], 0.0) + max(d[c3], 0.0)) / 3.0
+                for c in range(3):
+                    i = tris[t, c]
+                    if A > 0.0:
+                        j, k = tris[t, (c + 1) % 3], tris[t, (c + 2) % 3]
+                        e0, e1, e2 = x[k, 0] - x[j, 0], x[k, 1] - x[j, 1], x[k, 2] - x[j, 2]
+                        ind = 1.0 if d[i] > -ON_SURFACE_M else 0.0
+                        # dw/dd_c = s'(r_c) prod of the others' (1 - s)
+                        others = (1.0 - sc[(c + 1) % 3]) * (1.0 - sc[(c + 2) % 3])
+                        dw = dsc[c] * others
+                        # dA/dx_i = n_T x (x_k - x_j) / 2, dgbar/dx_i = n_i / 3
+                        g[c, 0] = w * (gbar * (0.5 * (n1 * e2 - n2 * e1)) + A * ind * n[i, 0] / 3.0) + A * gbar * dw * n[i, 0]
+                        g[c, 1] = w * (gbar * (0.5 * (n2 * e0 - n0 * e2)) + A * ind * n[i, 1] / 3.0) + A * gbar * dw * n[i, 1]
+                        g[c, 2] = w * (gbar * (0.5 * (n0 * e1 - n1 * e0)) + A * ind * n[i, 2] / 3.0) + A * gbar * dw * n[i, 2]
+                        if dp_t < 0.0 and dw > 0.0:
+                            # -(P - P_o) times this corner's normal block of d2V: 2 w' A / 3 and A gbar w''
+                            # where that is positive (the rest of the volume's curvature stays explicit)
+                            rim_k[i] += -dp_t * (2.0 * dw * A * ind / 3.0 + max(A * gbar * ddsc[c] * others, 0.0))
+                    else:  # folded over: no volume, no force
+                        g[c, 0] = 0.0
+                        g[c, 1] = 0.0
+                        g[c, 2] = 0.0
+            else:
+                # The object-normal reading: A_T / 3 along n_i, the rim's load ramped under suction by its
+                # highest corner's rise.
                 top = 0
                 for c in range(1, 3):
                     if d[tris[t, c]] > d[tris[t, top]]:
                         top = c
-                rise = (d[tris[t, top]] - lift_gap_m) / opening_m
-                if rise > 0.0 and rise < 1.0:
-                    rim_k[tris[t, top]] += -dp_t * area_t[t] / (3.0 * opening_m)
-                load = area_t[t] * min(max(rise, 0.0), 1.0)
+                rise = (d[tris[t, top]] - lift_gap_m) / opening_m if opening_m > 0.0 else 1.0
+                on_ramp = opening_m > 0.0 and rise > 0.0 and rise < 1.0
+                load = A
+                if opening_m > 0.0 and dp_t < 0.0:
+                    if on_ramp:
+                        rim_k[tris[t, top]] += -dp_t * A / (3.0 * opening_m)
+                    load = A * min(max(rise, 0.0), 1.0)
+                for c in range(3):
+                    i = tris[t, c]
+                    g[c, 0] = load / 3.0 * n[i, 0]
+                    g[c, 1] = load / 3.0 * n[i, 1]
+                    g[c, 2] = load / 3.0 * n[i, 2]
             for c in range(3):
-                point_scale[tris[t, c]] += dp_t * load / 3.0
-                share[grad_pair[3 * t + c]] += load / 3.0
-        return point_scale, share, rim_k
+                i = tris[t, c]
+                p = grad_pair[3 * t + c]
+                for q in range(3):
+                    grad[p, q] += g[c, q]
+                    force[i, q] += dp_t * g[c, q]
+        return force, grad, rim_k
 
     @_jit
     def pocket_triangles(label, tris, M):

@@ -13,10 +13,14 @@ Each step:
    This keeps the tent's rim, which peels ring by ring and touches down again
    in wrinkles, from breaking into fresh one-cell vacuum pockets.
 3. The gap volume of a pocket is the prism sum of eq. 3.10 over the triangles
-   that have a vertex in it: the triangle's area projected onto the object's
-   surface times the mean gap of its corners (exact over a plane for the
-   piecewise-linear cloth). A folded-over triangle (negative projected area)
-   contributes nothing.
+   that have a vertex in it: the triangle's area A_T projected onto the object's
+   surface times the mean gap of its corners, times the rim's ramp w_T: a
+   triangle's share grows smoothly from 0 to 1 as its corners rise from
+   ``contact.lift_gap_m`` over ``air.rim_opening_m`` (:func:`ramp_share`; the wet rim's water fills
+   the thinnest gaps, not the pocket's air). A triangle joins a pocket when its
+   first corner lifts and leaves it when its last touches down, both at w_T = 0,
+   so the volume is continuous as the rim moves. A folded-over triangle
+   (negative projected area) contributes nothing.
 4. The amount of air K = P V of a pocket follows it from step to step:
    pockets that merge add their K, a pocket that splits shares its K in
    proportion to the parts' volumes, an open pocket holds P_o V, and a pocket
@@ -34,17 +38,24 @@ Each step:
 6. P = K / max(V, V_floor) (eq. 3.8, 3.9), V_floor a thin film over the
    pocket's area, so a collapsed pocket that still holds air pushes hard but
    finitely.
-7. The force on point i is (P - P_o) S_i n_i (eq. 3.7; dV/dx_i, the gradient
-   of the gap volume, in the pocket's interior): along the object's normal at
-   i, with S_i the point's share (a third) of its pocket triangles' loaded
-   areas. Not along the cloth's own normal, which turns with a fold and drives
-   it further. Under suction a rim triangle's load grows with its gap
-   (:meth:`AirPockets._loads`, ``air.rim_opening_m``): the wet rim's water
-   fills the thinnest gaps, and a load that switched on with a corner's
-   touching flag made the rim chatter between touching and lifted.
+7. The air is an energy. A sealed pocket holding K = P V stores
+   E = P_o V - K ln V (isothermal; below the volume floor P stays K / V_floor),
+   and the force on every point is its gradient, F_i = -dE/dx_i = (P - P_o) dV/dx_i
+   (thesis eq. 3.7 read exactly): dV/dx_i sums, over the point's pocket triangles,
+   w_T (gbar_T dA_T/dx_i + A_T n_i / 3) + A_T gbar_T dw_T/dx_i. At an interior
+   point over a plane the first terms add up to a third of its triangles' area
+   vectors: pressure on a membrane acts along the membrane's own normal, in-plane
+   part included. Within one labelling the force does exactly the work the air
+   does, sum (P - P_o) dV. The projected area's normal and the object's normals
+   are held fixed in the derivative: exact over a plane, off by the gap over the
+   radius of curvature on a curved object. ``air.pressure_force = "object_normal"``
+   keeps the older reading, (P - P_o) A_T / 3 along the object's normal with the
+   ramp only in the force: it has a curl, so it does work the air does not do.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import scipy.sparse as sp
@@ -53,21 +64,71 @@ from scipy.sparse.csgraph import connected_components
 from . import _pocket_kernels as kernels
 
 
-def prism_terms(x: np.ndarray, tris: np.ndarray, d: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per triangle: projected area onto the object's surface (>= 0) and prism volume (eq. 3.10)."""
+def prism_terms(x: np.ndarray, tris: np.ndarray, d: np.ndarray, n: np.ndarray, lift_gap_m: float = 0.0,
+                opening_m: float = 0.0, ramp: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Per triangle: projected area onto the object's surface (>= 0) and prism volume (eq. 3.10), the
+    volume times the rim's ramp (module doc, point 3) if ``ramp``. ``d`` are the corners' gaps (>= 0)."""
     a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
-    cross = np.cross(x[b] - x[a], x[c] - x[a])
+    u, w = x[b] - x[a], x[c] - x[a]
     nt = n[a] + n[b] + n[c]
-    nt /= np.maximum(np.linalg.norm(nt, axis=1), 1e-15)[:, None]
-    area = np.maximum(0.5 * (cross * nt).sum(axis=1), 0.0)
-    gap = (d[a] + d[b] + d[c]) / 3.0
-    return area, area * gap
+    norm = np.maximum(np.sqrt(nt[:, 0] * nt[:, 0] + nt[:, 1] * nt[:, 1] + nt[:, 2] * nt[:, 2]), 1e-15)
+    proj = 0.5 * ((u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1]) * (nt[:, 0] / norm) + (u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2])
+                  * (nt[:, 1] / norm) + (u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]) * (nt[:, 2] / norm))
+    area = np.maximum(proj, 0.0)
+    vol = area * ((d[a] + d[b] + d[c]) / 3.0)
+    if ramp:
+        vol = vol * (1.0 - ((1.0 - ramp_share(d[a], lift_gap_m, opening_m)[0])
+                            * (1.0 - ramp_share(d[b], lift_gap_m, opening_m)[0])
+                            * (1.0 - ramp_share(d[c], lift_gap_m, opening_m)[0])))
+    return area, vol
+
+
+def ramp_share(g: np.ndarray, lift_gap_m: float, opening_m: float):
+    """The rim's ramp at a corner of gap g: s(r) = 10 r^3 - 15 r^4 + 6 r^5 (smootherstep: its slope and
+    curvature vanish at both ends) of its rise r = (g - lift_gap) / opening through [0, 1], with ds/dg
+    and d2s/dg2. A triangle's share of its prism is w = 1 - prod_c (1 - s(r_c)). No opening: s = 1."""
+    g = np.asarray(g, float)
+    if opening_m <= 0.0:
+        return np.ones_like(g), np.zeros_like(g), np.zeros_like(g)
+    r = (g - lift_gap_m) / opening_m
+    inside = (r > 0.0) & (r < 1.0)
+    rc = np.clip(r, 0.0, 1.0)
+    s = rc * rc * rc * (10.0 + rc * (6.0 * rc - 15.0))
+    ds = np.where(inside, 30.0 * rc * rc * (1.0 - rc) * (1.0 - rc) / opening_m, 0.0)
+    dds = np.where(inside, 60.0 * rc * (1.0 - rc) * (1.0 - 2.0 * rc) / (opening_m * opening_m), 0.0)
+    return s, ds, dds
 
 
 def prism_volume(x: np.ndarray, tris: np.ndarray, collider) -> float:
     """Total gap volume under the whole cloth (for building the initial dome)."""
     d, n = collider.query(x)
     return float(prism_terms(x, tris, np.maximum(d, 0.0), n)[1].sum())
+
+
+def _air_energy_j(K: float, V: float, floor_m3: float, P_o: float, p_entry: float) -> float:
+    """E(V) = -integral from the floor to V of q(v) dv, q = clip(K / v - P_o, -p_entry, p_entry) above the
+    floor and q(floor) below it (AirPockets.energy_j)."""
+    Vf = max(floor_m3, 1e-18)
+    v1 = K / (P_o + p_entry)  # below it the valve holds q = +p_entry
+    v2 = K / (P_o - p_entry) if p_entry < P_o else math.inf  # above it, q = -p_entry
+
+    def integral(a: float, b: float) -> float:  # of q over [a, b], Vf <= a <= b
+        out = 0.0
+        lo, hi = a, min(b, v1)
+        if hi > lo:
+            out += p_entry * (hi - lo)
+        lo, hi = max(a, v1), min(b, v2)
+        if hi > lo:
+            out += (K * math.log(hi / lo) if K > 0 else 0.0) - P_o * (hi - lo)
+        lo, hi = max(a, v2), b
+        if hi > lo:
+            out -= p_entry * (hi - lo)
+        return out
+
+    if V >= Vf:
+        return -integral(Vf, V)
+    q_floor = min(max(K / Vf - P_o, -p_entry), p_entry)
+    return -q_floor * (V - Vf)
 
 
 class AirPockets:
@@ -84,11 +145,15 @@ class AirPockets:
         self._comp = None
         self.seal_rings = int(model.seal_rings)
         self.compiled = kernels.AVAILABLE  # the update's kernels in numba (False: their NumPy / SciPy twins)
+        # The force as the exact gradient of the gap volume (the default), or the older reading along
+        # the object's normal (module doc, point 7); the rim's ramp enters the volume in the first.
+        self.exact = model.pressure_force == "gradient"
+        self.opening_m = float(model.rim_opening_m)
         N = self.N
         self.adjacency = sp.csr_matrix((np.ones(2 * len(self.ei)), (np.concatenate([self.ei, self.ej]),
                                                                   np.concatenate([self.ej, self.ei]))), shape=(N, N))
         # Outputs of the last update, read by the force and the implicit solver.
-        self.point_scale = np.zeros(self.N)  # (N,) sum over pocket triangles of (P - P_o) A_T / 3
+        self.force = np.zeros((self.N, 3))  # (N, 3) the pressure force (P - P_o) dV/dx on each point
         self.grad_point = np.zeros(0, np.int64)  # (G,) point of each (point, pocket) gradient pair
         self.grad_label = np.zeros(0, np.int64)  # (G,) its pocket
         self.grad = np.zeros((0, 3))  # (G, 3) dV_pocket / dx_point
@@ -128,35 +193,98 @@ class AirPockets:
         if self._cached_lifted is None or not np.array_equal(self._cached_lifted, lifted):
             self._cached_lifted = lifted.copy()
             label, M = self._components(lifted)
-            # Each pocket's volume gradient lives on (point, pocket) pairs: a rim point
-            # between two pockets carries one for each. Keys sort by point.
-            if self.compiled and M > 0:
-                (self.pocket_tris, self.pocket_tri_label, self.grad_pair, self.grad_point, self.grad_label,
-                 self.grad_points_unique) = kernels.pocket_triangles(label, self.tris, M)
-            else:
-                tri_label = label[self.tris].max(axis=1)  # lifted corners of a triangle share one pocket
-                inside = np.flatnonzero(tri_label >= 0)
-                self.pocket_tris = self.tris[inside]
-                self.pocket_tri_label = tri_label[inside]
-                keys, self.grad_pair = np.unique(self.pocket_tris.ravel() * M + np.repeat(self.pocket_tri_label, 3),
-                                                 return_inverse=True)
-                self.grad_point, self.grad_label = np.divmod(keys, max(M, 1))
-                self.grad_points_unique = bool(np.all(np.diff(self.grad_point) > 0))
+            (self.pocket_tris, self.pocket_tri_label, self.grad_pair, self.grad_point, self.grad_label,
+             self.grad_points_unique) = self._triangles(label, M)
             self._comp = (label, M)
         return self._comp
 
+    def _triangles(self, label: np.ndarray, M: int) -> tuple:
+        """The triangles over pockets (those with a labelled corner, labelled by their highest corner's
+        pocket) and the (point, pocket) pairs of their corners, on which each pocket's volume gradient
+        lives (a rim point between two pockets carries one for each; keys sort by point): the
+        triangles, their labels, each corner's pair, the pairs' points and pockets, and whether no
+        point has two pairs."""
+        if self.compiled and M > 0:
+            return kernels.pocket_triangles(label, self.tris, M)
+        tri_label = label[self.tris].max(axis=1)  # lifted corners of a triangle share one pocket
+        inside = np.flatnonzero(tri_label >= 0)
+        tris, tri_label = self.tris[inside], tri_label[inside]
+        keys, pair = np.unique(tris.ravel() * M + np.repeat(tri_label, 3), return_inverse=True)
+        point, pocket = np.divmod(keys, max(M, 1))
+        return tris, tri_label, pair, point, pocket, bool(np.all(np.diff(point) > 0))
+
+    def widened(self, rings: int = 1) -> tuple:
+        """:meth:`_triangles` of the current pockets grown by ``rings`` rings of points (each new point
+        takes its highest labelled neighbour's pocket): the triangles a pocket may reach within a step.
+        The added triangles have no corner lifted, so their ramp holds them at no volume until one rises
+        past ``contact.lift_gap_m``."""
+        label, M = self._comp if self._comp is not None else (np.full(self.N, -1, np.int64), 0)
+        grown = label.copy()
+        A = self.adjacency
+        for _ in range(rings):
+            # Each unlabelled point takes the highest label among its neighbours (none: -1).
+            nb = np.maximum.reduceat(np.append(grown[A.indices], -1), A.indptr[:-1]) if A.nnz else grown
+            nb = np.where(np.diff(A.indptr) > 0, nb, -1)
+            grown = np.where(grown >= 0, grown, nb)
+        return self._triangles(grown, M)
+
     # -- per step -----------------------------------------------------------
-    def _measure(self, x, d, n, M):
-        """Volume and projected area per pocket; prism terms only over the pockets' triangles."""
+    def measure_on(self, tris, tri_label, M, x, d, n):
+        """Volume and projected area per pocket over the given pocket triangles, and each triangle's
+        projected area (the volume with the rim's ramp in the exact reading)."""
+        ramp = self.exact and self.opening_m > 0.0
         if self.compiled:  # contiguous float arrays: one compiled signature for every caller
             x, d, n = (np.ascontiguousarray(a, dtype=float) for a in (x, d, n))
-            area_t, vol_t = kernels.prism_terms(x, self.pocket_tris, d, n)
+            area_t, vol_t = kernels.prism_terms(x, tris, d, n, self.m.lift_gap_m, self.opening_m, ramp)
         else:
-            area_t, vol_t = prism_terms(x, self.pocket_tris, np.maximum(d, 0.0), n)
+            area_t, vol_t = prism_terms(x, tris, np.maximum(d, 0.0), n, self.m.lift_gap_m, self.opening_m, ramp)
         # (float even when empty: bincount gives int64 then)
-        vol = np.bincount(self.pocket_tri_label, weights=vol_t, minlength=M).astype(float, copy=False)
-        area = np.bincount(self.pocket_tri_label, weights=area_t, minlength=M).astype(float, copy=False)
+        vol = np.bincount(tri_label, weights=vol_t, minlength=M).astype(float, copy=False)
+        area = np.bincount(tri_label, weights=area_t, minlength=M).astype(float, copy=False)
         return vol, area, area_t
+
+    def loads_on(self, tris, tri_label, pair, n_pairs, x, d, n, dp, area_t):
+        """The pressure force per point for the pockets' pressure differences ``dp``, the volume
+        gradient per pair and the rim's normal stiffness per point, over the given triangles."""
+        loads = kernels.loads if self.compiled else self._loads
+        x, d, n = (np.ascontiguousarray(a, dtype=float) for a in (x, d, n))
+        return loads(x, tris, tri_label, pair, n_pairs, d, n, np.asarray(dp, float), area_t, self.m.lift_gap_m,
+                     self.opening_m, self.exact, self.N)
+
+    def _measure(self, x, d, n, M):
+        return self.measure_on(self.pocket_tris, self.pocket_tri_label, M, x, d, n)
+
+    def pressure_difference_pa(self, K, vol, floor_m3, sealed) -> tuple[np.ndarray, np.ndarray]:
+        """Per pocket, at fixed air K: P - P_o by Boyle's law above the volume floor, held by the rim's
+        valve within +-p_entry (0 for an open pocket), and Boyle's stiffness K / V^2 where the law holds
+        (0 on the floor, at the valve and for open pockets)."""
+        v_eff = np.maximum(np.maximum(vol, floor_m3), 1e-18)
+        q_raw = K / v_eff - self.P_o
+        p_e = self.m.entry_pressure_pa
+        q = np.where(sealed, np.clip(q_raw, -p_e, p_e), 0.0)
+        stiff = np.where(sealed & (vol > floor_m3) & (np.abs(q_raw) < p_e), K / v_eff**2, 0.0)
+        return q, stiff
+
+    def energy_j(self, K, vol, floor_m3, sealed) -> float:
+        """The air's energy at fixed air K, E = -integral (P - P_o) dV, so that its derivative is
+        P_o - P of :meth:`pressure_difference_pa`: P_o V - K ln V where Boyle's law holds, continued
+        linearly on the floor and past the valve (where air would flow through the rim at a held
+        pressure). Open pockets hold none. Zero for each pocket at its floor."""
+        return float(sum(_air_energy_j(float(k), float(v), float(f), self.P_o, self.m.entry_pressure_pa)
+                         for k, v, f, s in zip(K, vol, floor_m3, sealed) if s))
+
+    def evaluate(self, state, x, d, n, floor_m3=None):
+        """The pressure force (N, 3), the volumes, the pressure differences and the floors (m^3) of the
+        current pockets at positions ``x`` with their air K held as it is in ``state`` (no relabelling,
+        no air moved): what the energy ledger compares over a step. ``floor_m3``: the floors to hold
+        (default: floor_film_m times the pockets' areas at ``x``)."""
+        M = len(state.pocket_air_pa_m3)
+        vol, area, area_t = self.measure_on(self.pocket_tris, self.pocket_tri_label, M, x, d, n)
+        floor = self.m.floor_film_m * area if floor_m3 is None else floor_m3
+        q, _ = self.pressure_difference_pa(state.pocket_air_pa_m3, vol, floor, np.asarray(state.pocket_sealed, bool))
+        force, _, _ = self.loads_on(self.pocket_tris, self.pocket_tri_label, self.grad_pair, len(self.grad_point),
+                                    x, d, n, q, area_t)
+        return force, vol, q, floor
 
     def initialise(self, state) -> None:
         """Seal the air of the starting shape: every sealed pocket holds P_o V."""
@@ -164,7 +292,7 @@ class AirPockets:
         label, M = self._labels(~state.touching)
         vol, area, area_t = self._measure(state.x, d, n, M)
         state.air_trapped_pa_m3 = state.air_entered_pa_m3 = state.air_vented_pa_m3 = 0.0
-        self._finish(state, n, d, label, vol, area, self.P_o * vol, np.zeros(M), 0.0, area_t)
+        self._finish(state, state.x, n, d, label, vol, area, self.P_o * vol, np.zeros(M), 0.0, area_t)
 
     def _lifted(self, state) -> np.ndarray:
         """Points over a pocket: the lifted ones, plus those of a sealed pocket that
@@ -199,7 +327,7 @@ class AirPockets:
             K_sealed, K_open = carry(old_label, label, M, old_K, np.asarray(state.pocket_sealed, bool), vol)
         else:
             K_sealed, K_open = np.zeros(M), np.zeros(M)
-        self._finish(state, n, d, label, vol, area, K_sealed, K_open, dt_s, area_t)
+        self._finish(state, x, n, d, label, vol, area, K_sealed, K_open, dt_s, area_t)
 
     @staticmethod
     def _carry(old_label, label, M, old_K, old_sealed, vol):
@@ -219,7 +347,7 @@ class AirPockets:
             K_open = np.bincount(w, weights=np.where(was_sealed, 0.0, old_K[o] * frac), minlength=M)
         return K_sealed, K_open
 
-    def _finish(self, state, n, d, label, vol, area, K_sealed, K_open, dt_s, area_t):
+    def _finish(self, state, x, n, d, label, vol, area, K_sealed, K_open, dt_s, area_t):
         """Open or sealed, the ledger of air flows, leak and entry, then pressure and force data.
 
         ``K_sealed`` and ``K_open`` are the air each new pocket inherits from old sealed
@@ -238,17 +366,16 @@ class AirPockets:
         state.air_entered_pa_m3 += float((K - K_carried)[sealed].sum())
         state.pocket_label, state.pocket_air_pa_m3, state.pocket_sealed = label, K, sealed
         state.pocket_volume_m3, state.pocket_pressure_pa = vol, P
-        # Force scale per point: sum over its pocket triangles of (P - P_o) A_T / 3, A_T the loaded
-        # area; the volume gradient dV_k/dx_i of each (point, pocket) pair, along the object's normal,
-        # over the loaded areas (for the implicit solver's rank-one terms and the explicit step's
-        # stiffness bound); the rim's normal stiffness per point (_loads).
+        # The force (P - P_o) dV/dx per point, the volume gradient dV_k/dx_i of each (point, pocket)
+        # pair (for the implicit solvers' rank-one terms and the explicit step's stiffness bound), and
+        # the rim ramp's normal stiffness per point (_loads).
         loads = kernels.loads if self.compiled else self._loads
-        self.point_scale, share, k = loads(self.pocket_tris, self.pocket_tri_label, self.grad_pair,
-                                           len(self.grad_point), np.ascontiguousarray(d, dtype=float),
-                                           P - self.P_o, area_t, m.lift_gap_m, m.rim_opening_m, self.N)
+        x, d, n = (np.ascontiguousarray(a, dtype=float) for a in (x, d, n))
+        self.force, self.grad, k = loads(x, self.pocket_tris, self.pocket_tri_label, self.grad_pair,
+                                         len(self.grad_point), d, n, P - self.P_o, area_t, m.lift_gap_m,
+                                         self.opening_m, self.exact, self.N)
         self.rim_points = np.flatnonzero(k > 0.0)
         self.rim_k, self.rim_n = k[self.rim_points], n[self.rim_points]
-        self.grad = share[:, None] * n[self.grad_point]
 
     @staticmethod
     def _settle(label, boundary, vol, area, K_sealed, K_open, dt_s, floor_film_m, leak_m3_s_pa, entry_pa, P_o):
@@ -280,50 +407,86 @@ class AirPockets:
         return sealed, K, P, stiffness, dp_point, K_carried
 
     @staticmethod
-    def _loads(tris, tri_label, grad_pair, n_pairs, d, dp, area_t, lift_gap_m, opening_m, N):
-        """The area of each pocket triangle that the pocket's air loads, and the rim's stiffness:
-        returns the force scale per point, the gradient's share per (point, pocket) pair and the
-        rim's normal stiffness per point.
+    def _loads(x, tris, tri_label, grad_pair, n_pairs, d, n, dp, area_t, lift_gap_m, opening_m, exact, N):
+        """The pressure force per point, the volume gradient per (point, pocket) pair and the rim's
+        normal stiffness per point.
 
-        Under suction a triangle is loaded in proportion as its highest corner rises
-        from ``contact.lift_gap_m`` to ``lift_gap_m + air.rim_opening_m``: where the gap
-        is thinner the wet rim's water fills it, not the pocket's air. A triangle joins
-        a pocket when its first corner lifts (at lift_gap_m, loaded 0) and leaves it when
-        its last corner touches down (below lift_gap_m, loaded 0), so the suction on a
-        rim point grows and fades with its gap instead of switching on and off with its
-        flag (the switch made the rim chatter between touching and lifted). A pocket
-        above the atmosphere loads its whole triangles: its air pushes the rim open.
+        ``exact``: the gradient of V_T = w_T A_T gbar_T (module doc, points 3 and 7), w_T from the
+        corners' rises through the opening (:func:`ramp_share`: the force and its derivative are
+        continuous where the ramp starts and ends). Under suction the ramp gives a corner on it a
+        normal stiffness, -(P - P_o) times its normal block of d2V, 2 dw A_T / 3 + A_T gbar_T d2w
+        (the second where positive), which the implicit solvers take into their matrix (the rest of
+        the volume's curvature stays explicit).
 
-        The highest corner of a triangle on the ramp feels its own pull grow as it rises,
-        a normal stiffness -dp A_T / (3 opening) that the implicit solver takes implicitly
-        (the other corners' share of that derivative stays explicit; they are the lower
-        ones, as a rule held by contact).
-        """
+        Otherwise the object-normal reading: (P - P_o) A_T / 3 along each corner's normal, a rim
+        triangle's load ramped under suction only, and the top corner's stiffness the derivative
+        of its own load, -(P - P_o) A_T / (3 opening)."""
+        T = len(tris)
         dp_t = dp[tri_label]
-        load_t = area_t
+        g = np.zeros((T, 3, 3))  # per triangle and corner
         k = np.zeros(N)
-        if opening_m > 0 and len(area_t):
+        if exact:
+            sc, dsc, ddsc = ramp_share(d[tris], lift_gap_m, opening_m)  # (T, 3) each
+            w = 1.0 - (1.0 - sc[:, 0]) * (1.0 - sc[:, 1]) * (1.0 - sc[:, 2])
+            nt = n[tris[:, 0]] + n[tris[:, 1]] + n[tris[:, 2]]
+            norm = np.maximum(np.sqrt(nt[:, 0] * nt[:, 0] + nt[:, 1] * nt[:, 1] + nt[:, 2] * nt[:, 2]), 1e-15)
+            nt = nt / norm[:, None]
+            dpos = np.maximum(d, 0.0)
+            gbar = (dpos[tris[:, 0]] + dpos[tris[:, 1]] + dpos[tris[:, 2]]) / 3.0
+            folded = ~(area_t > 0.0)
+            kc = np.zeros((T, 3))  # each corner's rim stiffness, summed in the compiled kernel's order below
+            for c in range(3):
+                i, j, l = tris[:, c], tris[:, (c + 1) % 3], tris[:, (c + 2) % 3]
+                e = x[l] - x[j]
+                ind = np.where(d[i] > -kernels.ON_SURFACE_M, 1.0, 0.0)
+                others = (1.0 - sc[:, (c + 1) % 3]) * (1.0 - sc[:, (c + 2) % 3])
+                dw = dsc[:, c] * others
+                dA = (0.5 * (nt[:, 1] * e[:, 2] - nt[:, 2] * e[:, 1]), 0.5 * (nt[:, 2] * e[:, 0] - nt[:, 0] * e[:, 2]),
+                      0.5 * (nt[:, 0] * e[:, 1] - nt[:, 1] * e[:, 0]))
+                for q in range(3):
+                    gq = w * (gbar * dA[q] + area_t * ind * n[i, q] / 3.0) + area_t * gbar * dw * n[i, q]
+                    g[:, c, q] = np.where(folded, 0.0, gq)
+                stiff = ~folded & (dp_t < 0.0) & (dw > 0.0)
+                kc[:, c] = np.where(stiff, -dp_t * (2.0 * dw * area_t * ind / 3.0
+                                                    + np.maximum(area_t * gbar * ddsc[:, c] * others, 0.0)), 0.0)
+            on = kc.ravel() != 0.0
+            if on.any():
+                k = np.bincount(tris.ravel()[on], weights=kc.ravel()[on], minlength=N)
+        else:
             gaps = d[tris]
-            top = gaps.argmax(axis=1)
-            rise = (gaps[np.arange(len(top)), top] - lift_gap_m) / opening_m
-            suction = dp_t < 0.0
-            ramp = suction & (rise > 0.0) & (rise < 1.0)
-            if ramp.any():
-                k = np.bincount(tris[ramp, top[ramp]], weights=-dp_t[ramp] * area_t[ramp] / (3.0 * opening_m),
-                                minlength=N)
-            load_t = area_t * np.where(suction, np.clip(rise, 0.0, 1.0), 1.0)
-        point_scale = np.bincount(tris.ravel(), weights=np.repeat(dp_t * load_t / 3.0, 3), minlength=N)
-        share = np.bincount(grad_pair, weights=np.repeat(load_t / 3.0, 3), minlength=n_pairs)
-        return point_scale, share, k
+            top = gaps.argmax(axis=1) if T else np.zeros(0, np.int64)
+            top_pt = tris[np.arange(T), top]
+            rise = (d[top_pt] - lift_gap_m) / opening_m if opening_m > 0 else np.ones(T)
+            on_ramp = (opening_m > 0) & (rise > 0.0) & (rise < 1.0)
+            load = area_t
+            if opening_m > 0:
+                suction = dp_t < 0.0
+                stiff = suction & on_ramp
+                if stiff.any():
+                    k = np.bincount(top_pt[stiff], weights=-dp_t[stiff] * area_t[stiff] / (3.0 * opening_m),
+                                    minlength=N)
+                load = np.where(suction, area_t * np.clip(rise, 0.0, 1.0), area_t)
+            for c in range(3):
+                for q in range(3):
+                    g[:, c, q] = load / 3.0 * n[tris[:, c], q]
+        flat = g.reshape(-1, 3)
+        pts = tris.ravel()
+        dp3 = np.repeat(dp_t, 3)
+        grad = np.zeros((n_pairs, 3))
+        force = np.zeros((N, 3))
+        for q in range(3):
+            grad[:, q] = np.bincount(grad_pair, weights=flat[:, q], minlength=n_pairs)
+            force[:, q] = np.bincount(pts, weights=dp3 * flat[:, q], minlength=N)
+        return force, grad, k
 
     def rim_blocks(self) -> tuple[np.ndarray, np.ndarray]:
         """The rim's stiffness as 3 x 3 blocks k_i n_i n_i^T on the diagonal (:meth:`_loads`):
         the points and (R, 3, 3) blocks, for the implicit solver's matrix."""
         return self.rim_points, self.rim_k[:, None, None] * self.rim_n[:, :, None] * self.rim_n[:, None, :]
 
-    def add_forces(self, n: np.ndarray, f: np.ndarray) -> None:
-        """F_i = (P - P_o) S_i n_i (thesis eq. 3.7 as the gradient of the gap volume)."""
-        f += self.point_scale[:, None] * n
+    def add_forces(self, f: np.ndarray) -> None:
+        """F_i = (P - P_o) dV/dx_i (thesis eq. 3.7; module doc, point 7)."""
+        f += self.force
 
     def stable_omega2(self, mass_kg: np.ndarray) -> float:
         """Largest squared frequency of the pockets' rank-one stiffness and of the rim's, for the explicit
