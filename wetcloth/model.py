@@ -8,6 +8,8 @@ the state at t = 0.
 
 from __future__ import annotations
 
+import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,7 +18,7 @@ import scipy.sparse as sp
 from . import cloth
 from .colliders import Collider, make_collider
 from .forces.adhesion import cohesive_range_m, work_of_adhesion_j_m2
-from .scene import DEFAULT_DT_S, DEFAULT_ITERATIONS, DEFAULT_SUBSTEPS, SceneError
+from .scene import DEFAULT_DT_S, DEFAULT_ITERATIONS, DEFAULT_SUBSTEPS, SceneError, SceneWarning
 from .state import State
 
 
@@ -113,6 +115,8 @@ class Model:
     effects: tuple[str, ...] = field(default=())
     adhesion_work_j_m2: float = 0.0  # W = w gamma (1 + cos theta), the work of adhesion
     film_clamp_pa: float = 0.0  # film suction at contact beyond t_0: friction's normal force only
+    film_pressure_pa: float = 0.0  # the film's Laplace suction 2 W / h_c: the clamp's and the rim's seal
+    pressure_force: str = "gradient"  # the air's force: the exact volume gradient, or "object_normal"
     seal_rings: int = 1  # contact bands of at most 2 seal_rings points do not seal (air.seal_width_m)
     # The pinches' grip (all pinches together, forces/grip.py): entries (point, group, weight)
     # and, per group, its spring's stiffness and its pinch.
@@ -141,22 +145,49 @@ def _place(collider: Collider, size_m: float, uv: np.ndarray, gap_m: float) -> t
     return x, origin
 
 
-def _dome(area_m2: float, x: np.ndarray, tris: np.ndarray, uv: np.ndarray, collider: Collider, volume_m3: float):
-    """Raise the interior as a low dome whose gap volume (thesis eq. 3.10) is ``volume_m3``."""
-    from .forces.pressure import prism_volume
+def _dome(x: np.ndarray, tris: np.ndarray, uv: np.ndarray, collider: Collider, volume_m3: float, margin: float,
+          lift_gap_m: float, opening_m: float):
+    """Raise the cloth inside a margin (``margin`` of its side, in cloth coordinates) as a low dome whose
+    gap volume (thesis eq. 3.10, with the rim's ramp as the air model measures it) is ``volume_m3``; the
+    margin lies flat on the object and seals it."""
+    from .forces.pressure import prism_terms
 
-    shape = np.sin(np.pi * uv[:, 0]) * np.sin(np.pi * uv[:, 1])
+    def volume(y):
+        d, n = collider.query(y)
+        return float(prism_terms(y, tris, np.maximum(d, 0.0), n, lift_gap_m, opening_m, opening_m > 0)[1].sum())
+
+    s = np.clip((uv - margin) / (1.0 - 2.0 * margin), 0.0, 1.0)
+    shape = np.sin(np.pi * s[:, 0]) * np.sin(np.pi * s[:, 1])
     up = collider.up
-    # The prism volume is linear in the dome height over a plane; a few secant
-    # steps make it exact over curved objects too.
-    h_lo, v_lo = 0.0, prism_volume(x, tris, collider)
-    h_hi = volume_m3 / area_m2 / (2.0 / np.pi) ** 2  # the mean of sin(pi u) sin(pi v) is (2/pi)^2
-    for _ in range(8):
-        v_hi = prism_volume(x + h_hi * shape[:, None] * up, tris, collider)
-        if abs(v_hi - volume_m3) <= 1e-9 * volume_m3 or v_hi == v_lo:
+    # The volume grows with the dome's height (from zero while the dome is thinner than the rim's
+    # film): bracket the height, then regula falsi (Illinois) makes it exact.
+    side_m = float(np.sqrt(cloth.point_areas(x, tris).sum()))
+    lo, v_lo = 0.0, volume(x) - volume_m3
+    hi = volume_m3 / (shape.mean() * side_m**2)  # the mean height times the area
+    v_hi = volume(x + hi * shape[:, None] * up) - volume_m3
+    for _ in range(60):
+        if v_hi >= 0.0:
             break
-        h_lo, h_hi, v_lo = h_hi, h_hi + (volume_m3 - v_hi) * (h_hi - h_lo) / (v_hi - v_lo), v_hi
-    return x + h_hi * shape[:, None] * up
+        lo, v_lo, hi = hi, v_hi, 2.0 * hi
+        v_hi = volume(x + hi * shape[:, None] * up) - volume_m3
+    side = 0
+    for _ in range(200):
+        mid = hi - v_hi * (hi - lo) / (v_hi - v_lo)
+        v_mid = volume(x + mid * shape[:, None] * up) - volume_m3
+        if abs(v_mid) <= 1e-12 * volume_m3:
+            hi = mid
+            break
+        if v_mid > 0.0:
+            hi, v_hi = mid, v_mid
+            if side == 1:
+                v_lo *= 0.5
+            side = 1
+        else:
+            lo, v_lo = mid, v_mid
+            if side == -1:
+                v_hi *= 0.5
+            side = -1
+    return x + hi * shape[:, None] * up
 
 
 def _coverage_m2(points_m: np.ndarray, h: float, size: float, centre_m: np.ndarray, radius_m: float, shape: str,
@@ -236,8 +267,33 @@ def _fingertip_integrals(n: int, h: float, centre_m: np.ndarray, radius_m: float
     return out
 
 
-def build_model(scene: dict) -> Model:
-    """Build the immutable model of a validated scene dictionary."""
+def _entry_pressure_pa(given, film_pa: float, seals: bool, film_m: float, wetness: float, work: float) -> float:
+    """The rim's entry pressure: the film's Laplace suction, or a measured value that the film can hold.
+
+    One film sets both the clamp that holds the rim (friction's normal force) and the suction its
+    menisci seal, so a finite entry pressure above the film's suction is refused; an infinite one,
+    the thesis's idealised seal, runs with a warning."""
+    if not seals:
+        return math.inf
+    if given == "film":
+        return film_pa
+    if given > film_pa * (1.0 + 1e-9):
+        if math.isinf(given):
+            warnings.warn(SceneWarning(
+                f"air.entry_pressure_pa = inf seals any suction, but the film (wet.capillary_range_m = {film_m:g} m at "
+                f"cloth.wetness = {wetness:g}) clamps the rim with only {film_pa:.0f} Pa: the thesis's idealised seal, "
+                "whose rim may slide under a strong vacuum ('film' takes the film's own seal)"), stacklevel=3)
+        else:
+            raise SceneError(
+                f"air.entry_pressure_pa = {given:g} seals more suction than the film can hold: wet.capillary_range_m = "
+                f"{film_m:g} m at cloth.wetness = {wetness:g} clamps the rim with {film_pa:.0f} Pa (2 W / h_c); give at "
+                f"most {film_pa:.0f}, 'film', or a thinner film (wet.capillary_range_m <= {2.0 * work / given:.3g})")
+    return float(given)
+
+
+def build_model(scene: dict, x_start: np.ndarray | None = None) -> Model:
+    """Build the immutable model of a validated scene dictionary (``x_start``: the cloth's positions at
+    t = 0 instead of the scene's, e.g. a settled dome: wetcloth.start)."""
     cl, wet, obj, air, con, pull, sol = (scene[k] for k in ("cloth", "wet", "object", "air", "contact", "pull", "solver"))
     n = cl["resolution"]
     size = cl["size_m"]
@@ -255,9 +311,14 @@ def build_model(scene: dict) -> Model:
         if obj["kind"] == "none":
             raise SceneError(f"air.initial_volume_cm3 = {air['initial_volume_cm3']!r} needs an object to trap air against "
                              "(object.kind = 'none')")
-        # The cloth starts as a low dome over that much air. A cloth too dry to seal
-        # (below wet.sealing_threshold) lets it escape: the dome just falls.
-        x = _dome(size * size, x, tris, uv, collider, air["initial_volume_cm3"] * 1e-6)
+        margin = max(air["dome_margin_m"], h) / size  # at least a grid spacing
+        if x_start is None:
+            # The cloth starts as a low dome over that much air inside a flat margin that seals it. A cloth
+            # too dry to seal (below wet.sealing_threshold) lets it escape: the dome just falls.
+            x = _dome(x, tris, uv, collider, air["initial_volume_cm3"] * 1e-6, margin, con["lift_gap_m"],
+                      air["rim_opening_m"] if air["pressure_force"] == "gradient" else 0.0)
+    if x_start is not None:
+        x = np.array(x_start, float)
 
     struct = cloth.structural_springs(n)
     shear = cloth.shear_springs(n)
@@ -326,7 +387,9 @@ def build_model(scene: dict) -> Model:
     work = work_of_adhesion_j_m2(w, wet["surface_tension_n_m"], wet["contact_angle_deg"])
     delta = cohesive_range_m(wet["capillary_range_m"], wet["adhesion_range_cells"], h)
     adhesion_pa = 2.0 * work / delta
-    clamp_pa = max(2.0 * work / wet["capillary_range_m"] - adhesion_pa, 0.0)
+    film_pa = 2.0 * work / wet["capillary_range_m"]
+    clamp_pa = max(film_pa - adhesion_pa, 0.0)
+    entry_pa = _entry_pressure_pa(air["entry_pressure_pa"], film_pa, seals, wet["capillary_range_m"], w, work)
     # Contact bands up to air.seal_width_m wide, and never under two points, do not seal.
     seal_rings = max(1, int(np.ceil(air["seal_width_m"] / (2.0 * h) - 1e-9)))
 
@@ -392,7 +455,7 @@ def build_model(scene: dict) -> Model:
         atmospheric_pressure_pa=air["atmospheric_pressure_pa"],
         initial_air_m3=air["initial_volume_cm3"] * 1e-6,
         leak_conductance_m3_s_pa=air["leak_conductance"],
-        entry_pressure_pa=air["entry_pressure_pa"],
+        entry_pressure_pa=entry_pa,
         floor_film_m=air["floor_film_m"],
         rim_opening_m=air["rim_opening_m"],
         integrator=integrator,
@@ -405,6 +468,8 @@ def build_model(scene: dict) -> Model:
         effects=tuple(effects),
         adhesion_work_j_m2=float(work),
         film_clamp_pa=float(clamp_pa),
+        film_pressure_pa=float(film_pa),
+        pressure_force=air["pressure_force"],
         seal_rings=seal_rings,
         grip_points=frozen(grip_points),
         grip_group=frozen(np.concatenate([p.grip_groups + offset for p, offset in zip(pinches, group_offset)])

@@ -23,29 +23,20 @@ MESHES_DIR = ASSETS_DIR / "meshes"
 
 INF = math.inf
 
-# The solver's defaults where the scene gives 0 (the keys' help below names them).
-# Implicit Euler is stable at far larger steps, but at 1/240 s a rising tent peels
-# several rings of contact per step (more solver passes) and sealed pockets fragment
-# at the rim; 1 ms agrees with the symplectic reference (see README).
-DEFAULT_DT_S = {"symplectic": 1.0 / 600.0, "implicit": 1.0 / 1000.0, "projective": 1.0 / 60.0, "xpbd": 1.0 / 60.0}
-# Substeps per step and passes per substep (projective, xpbd), chosen from the settings measured
-# on the default scene at resolution 30 against the slow step test.
-# xpbd, 120 x 4: within 2.3% across steps at the end of the pull and 4.6% after the hold (a
-# snapshot of its ringing rim; averaged over 0.1 s, 0.9 and 4.6%), its pull 6 to 12% below
-# implicit Euler's; 1.5 s of it in 9 s. Of the settings of that cost it rang least (240 x 2,
-# 80 x 6). 160 x 2, two thirds of the cost, also met 5% after the hold but its lifted area at the
-# end of the pull was 6.3% apart; 80 x 4 missed after the hold (7%); 40 x 8 and 60 x 8 vented at
-# 1/60 s; at the old 20 x 1 the pull was a tenth of implicit's.
-# Projective dynamics, 80 x 4, the cheapest measured that converges: within 2.9% across steps,
-# and within 1.3% of implicit Euler at the end of the pull and the hold; 1.5 s of it in 54 s
-# against implicit's 78 s. At 10 x 1 the tent vented at every step, at 40 x 4 its gap at the end
-# of the pull was 8% short.
-DEFAULT_SUBSTEPS = {"projective": 80, "xpbd": 120}
-DEFAULT_ITERATIONS = {"projective": 4, "xpbd": 4}
+# The solver's defaults where the scene gives 0 (the keys' help below names them; docs/convergence.md
+# and docs/benchmarks.md have the measurements they were chosen by).
+DEFAULT_DT_S = {"symplectic": 1.0 / 600.0, "implicit": 1.0 / 1000.0, "xpbd": 1.0 / 60.0, "newton": 1.0 / 60.0}
+DEFAULT_SUBSTEPS = {"xpbd": 120}  # xpbd: substeps per step
+DEFAULT_ITERATIONS = {"xpbd": 4}  # xpbd: constraint passes per substep
 
 
 class SceneError(ValueError):
     """A user's mistake in a scene file, an override or a command-line flag."""
+
+
+class SceneWarning(UserWarning):
+    """A scene that runs but whose numbers a physicist would question (the command line prints it
+    as one line)."""
 
 
 @dataclass(frozen=True)
@@ -59,6 +50,7 @@ class Key:
     hi: float | None = None
     lo_open: bool = False  # True: value must be > lo
     choices: tuple[str, ...] | None = None
+    words: tuple[str, ...] = ()  # a float key: strings it takes besides a number ("film")
 
 
 def _f(default, lo, hi, doc, lo_open=False):
@@ -93,8 +85,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "friction_kinetic": _f(0.6, 0.0, 10.0, "kinetic friction coefficient at wetness 1"),
         "surface_tension_n_m": _f(0.072, 0.0, 1.0, "surface tension of the water film"),
         "contact_angle_deg": _f(0.0, 0.0, 90.0, "contact angle of the water on the object"),
-        "capillary_range_m": _f(5e-4, 0.0, 0.01, "the film's own range: its Laplace suction at contact is 2 W / range "
-                                "(W = w gamma (1 + cos theta), the work of adhesion)", lo_open=True),
+        "capillary_range_m": _f(5e-5, 0.0, 0.01, "the water film's thickness h_c (its menisci's size): its Laplace "
+                                "suction 2 W / h_c (W = w gamma (1 + cos theta), the work of adhesion) clamps the "
+                                "cloth onto the object (friction's normal force) and is the suction the wet rim "
+                                "seals (air.entry_pressure_pa = 'film')", lo_open=True),
         "adhesion_range_cells": _f(2.0, 0.0, 100.0, "the cohesive range of the adhesion is at least this many grid spacings, "
                                    "so a peel front spans cells and costs W per area at any resolution (0: the film's range)"),
         "sealing_threshold": _f(0.3, 0.0, 1.0, "wetness from which the cloth seals air against the object"),
@@ -110,10 +104,18 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "air": {
         "initial_volume_cm3": _f(0.0, 0.0, 1e5, "air trapped under the cloth at the start, at atmospheric pressure"),
+        "dome_margin_m": _f(0.03, 0.0, 10.0, "the trapped air's dome rises inside a margin this wide, which lies flat on "
+                            "the object and seals it (a coarser grid widens it to one spacing)", lo_open=True),
         "leak_conductance": _f(0.0, 0.0, 1.0, "m^3 per s per Pa: air seeps in at conductance * (P_o - P)"),
-        "entry_pressure_pa": _f(INF, 0.0, INF, "suction at which air breaks in through the wet rim (inf: sealed)", lo_open=True),
+        "entry_pressure_pa": Key("float", "film", "suction at which air breaks in through the wet rim: 'film', the film's "
+                                 "Laplace suction 2 W / wet.capillary_range_m; a measured value, at most that; inf, "
+                                 "the thesis's rim that seals any suction", 0.0, INF, lo_open=True, words=("film",)),
         "atmospheric_pressure_pa": _f(101325.0, 0.0, 1e7, "outside pressure P_o", lo_open=True),
         "floor_film_m": _f(2e-5, 0.0, 1e-2, "volume floor: a film this thick over a pocket's area (Boyle's law stays finite)", lo_open=True),
+        "pressure_force": Key("str", "gradient", "the air's force: 'gradient', (P - P_o) dV/dx, the exact gradient of the "
+                              "gap volume (conservative); 'object_normal', its part along the object's normal only "
+                              "(the older reading of eq. 3.7, which has a curl and does work the air does not)",
+                              choices=("gradient", "object_normal")),
         "rim_opening_m": _f(5e-4, 0.0, 0.05, "under suction a rim triangle's air load grows from 0 to full as its "
                             "highest corner rises this far above contact.lift_gap_m (the wet rim fills thinner gaps; "
                             "0: full at once, and the rim chatters)"),
@@ -141,15 +143,18 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "hold_edge": Key("bool", False, "hold the cloth's free edge where it starts (the rim of the sealed-piston experiment)"),
     },
     "solver": {
-        "integrator": Key("str", "xpbd", "time integrator", choices=("symplectic", "implicit", "projective", "xpbd")),
-        "dt_s": _f(0.0, 0.0, 0.1, "step size; 0 picks the integrator's default (xpbd and projective 1/60 s: one frame; "
+        "integrator": Key("str", "xpbd", "time integrator", choices=("newton", "xpbd", "implicit", "symplectic")),
+        "dt_s": _f(0.0, 0.0, 0.1, "step size; 0 picks the integrator's default (newton and xpbd 1/60 s: one frame; "
                    "symplectic 1/600 s with stable substeps; implicit 1/1000 s)"),
-        "substeps": Key("int", 0, "xpbd, projective: substeps per step (0 picks the default: "
-                        f"xpbd {DEFAULT_SUBSTEPS['xpbd']}, projective {DEFAULT_SUBSTEPS['projective']}); "
-                        "the cost grows in proportion, the error falls about in proportion", 0, 10000),
-        "iterations": Key("int", 0, "xpbd: constraint passes per substep; projective: local/global passes per substep "
-                          f"(0 picks the default: xpbd {DEFAULT_ITERATIONS['xpbd']}, projective "
-                          f"{DEFAULT_ITERATIONS['projective']}); each costs about one substep", 0, 1000),
+        "substeps": Key("int", 0, "xpbd: substeps per step (0 picks the default, "
+                        f"{DEFAULT_SUBSTEPS['xpbd']}); the cost grows in proportion, the error falls about in "
+                        "proportion", 0, 10000),
+        "iterations": Key("int", 0, "xpbd: constraint passes per substep (0 picks the default, "
+                          f"{DEFAULT_ITERATIONS['xpbd']}); each costs about one substep", 0, 1000),
+        "newton_tolerance_m": _f(1e-5, 0.0, 0.01, "newton: a step has converged when an iteration moves no point "
+                                 "further than this (and the contact sets hold)", lo_open=True),
+        "newton_max_iterations": Key("int", 50, "newton: iterations per step at most (counting those after a "
+                                     "contact set changed); past it the step is counted in solver_failures", 1, 10000),
         "gravity_m_s2": _f(9.8, 0.0, 100.0, "gravitational acceleration G (thesis eq. 3.3)"),
         "cg_tolerance": _f(1e-4, 0.0, 0.1, "implicit: relative residual at which conjugate gradients stops", lo_open=True),
         "cg_max_iterations": Key("int", 1000, "implicit: iteration cap of conjugate gradients", 1, 100000),
@@ -176,7 +181,9 @@ def _allowed(key: Key) -> str:
         return "one of " + ", ".join(repr(c) for c in key.choices)
     if key.kind in ("float", "int"):
         lo = "(" if key.lo_open else "["
-        return f"a number in {lo}{key.lo:g}, {key.hi:g}]" if key.kind == "float" else f"an integer in [{key.lo:g}, {key.hi:g}]"
+        if key.kind == "int":
+            return f"an integer in [{key.lo:g}, {key.hi:g}]"
+        return f"a number in {lo}{key.lo:g}, {key.hi:g}]" + "".join(f" or {w!r}" for w in key.words)
     return {
         "str": "a string",
         "bool": "true or false",
@@ -192,6 +199,8 @@ def _check(name: str, key: Key, value: Any) -> Any:
         return SceneError(f"{name} = {value!r} is not allowed: expected {_allowed(key)}")
 
     if key.kind == "float":
+        if isinstance(value, str) and value in key.words:
+            return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise fail()
         try:
