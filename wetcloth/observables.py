@@ -145,6 +145,11 @@ def summary(model, state) -> dict:
         "pull_height_m": pull_height_m(model, state),
         "pull_force_n": pull_force_n(model, state) if finite else None,
         "max_stretch_pct": max_stretch(model, state) * 100 if finite else None,
+        "max_speed_m_s": float(np.sqrt((state.v * state.v).sum(axis=1)).max()) if finite else None,
+        "friction_ratio_max": float(state.friction_ratio_max),
+        "pressure_force_work_j": float(state.pressure_force_work_j),
+        "air_work_j": float(state.air_work_j),
+        "solver_failures": int(state.solver_failures),
     }
     if model.has("air"):
         out.update({

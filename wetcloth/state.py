@@ -33,6 +33,16 @@ class State:
     air_trapped_pa_m3: float = 0.0  # atmospheric air sealed in when an open pocket closed its rim
     air_entered_pa_m3: float = 0.0  # net air in through leakage and the entry pressure (negative: out)
     air_vented_pa_m3: float = 0.0  # sealed air lost when its pocket opened to the free edge
+    # The energy ledger since t = 0 (J): the work the pressure force did on the cloth, sum F . dx, and
+    # the work the air did, sum (P - P_o) dV at its air K within each step; the two agree when the force
+    # is the gradient of the air's energy (forces/pressure.py). Each step by the trapezoidal rule.
+    pressure_force_work_j: float = 0.0
+    air_work_j: float = 0.0
+    # Friction in the last step: the largest F_t / (mu_s F_n) over the points that stuck (<= 1 is Coulomb).
+    friction_ratio_max: float = 0.0
+    # Steps or iterations an integrator could not complete as designed (the newton integrator: a line
+    # search that could not lower the potential, or the iteration cap reached), counted since t = 0.
+    solver_failures: int = 0
 
     @classmethod
     def initial(cls, model) -> "State":
@@ -40,10 +50,6 @@ class State:
         x = np.array(model.x_start)
         d, _ = model.collider.query(x)
         touching = d < model.touch_gap_m
-        if model.initial_air_m3 > 0:
-            # The dome of trapped air is sealed by its rim alone: every interior point is
-            # over the pocket, however close to the table, so it holds all of V0.
-            touching &= np.asarray(model.boundary)
         P = len(model.pinches)
         s = cls(
             t_s=0.0,

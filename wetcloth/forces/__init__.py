@@ -39,6 +39,8 @@ class Forces:
         self.air = AirPockets(model) if model.has("air") else None
         self.free = ~np.asarray(model.pinned)
         self.f = np.zeros((model.n_points, 3))
+        # Gravity and the control's body acceleration (Solver.step sets it each step).
+        self.gravity_m_s2 = np.asarray(model.gravity_m_s2, float).copy()
         self.damping = model.has("damping")
         self.grip = Grip(model) if model.has("grip") else None
         # The film's suction at contact beyond the cohesive traction: friction's normal force
@@ -54,7 +56,7 @@ class Forces:
         """
         m, f = self.m, self.f
         f[:] = 0.0
-        add_gravity(m.mass_kg, m.gravity_m_s2, f)
+        add_gravity(m.mass_kg, self.gravity_m_s2, f)
         self.springs.add_forces(x, v, f, self.damping)
         if m.has("bending"):
             add_bending(m.bending, x, f)
@@ -66,5 +68,5 @@ class Forces:
             add_adhesion(m.adhesion_pa, m.capillary_range_m, m.area_m2, d, n, f)
         if self.air is not None:
             self.air.update(state, x, d, n, dt_s)
-            self.air.add_forces(n, f)
+            self.air.add_forces(f)
         return f
