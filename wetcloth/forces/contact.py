@@ -18,13 +18,14 @@ import numpy as np
 
 
 def resolve_contact(v: np.ndarray, d: np.ndarray, n: np.ndarray, free: np.ndarray, dt_s: float,
-                    mu_static: float, mu_kinetic: float, clamp_dvn: np.ndarray | None = None) -> None:
+                    mu_static: float, mu_kinetic: float, clamp_dvn: np.ndarray | None = None) -> float:
     """Apply the contact constraint and friction to ``v`` in place.
 
     The normal velocity change dvn >= 0 of a point is its normal force as
     |F_N| = m dvn / dt. ``clamp_dvn`` (the film's suction at contact beyond the
     adhesion traction, as a velocity change: ``Forces.film_clamp_n`` dt / m) adds
-    to the normal force that friction sees, not to the motion.
+    to the normal force that friction sees, not to the motion. Returns the largest F_t / (mu_s F_n)
+    of a point that stuck (0 with none).
     """
     vn = (v * n).sum(axis=1)
     v_land = -np.maximum(d, 0.0) / dt_s
@@ -32,16 +33,18 @@ def resolve_contact(v: np.ndarray, d: np.ndarray, n: np.ndarray, free: np.ndarra
     dvn = np.where(hit, v_land - vn, 0.0)
     if hit.any():
         v[hit] += dvn[hit, None] * n[hit]
-        apply_friction(v, n, hit, dvn if clamp_dvn is None else dvn + clamp_dvn, mu_static, mu_kinetic)
+        return apply_friction(v, n, hit, dvn if clamp_dvn is None else dvn + clamp_dvn, mu_static, mu_kinetic)
+    return 0.0
 
 
 def apply_friction(v: np.ndarray, n: np.ndarray, contact: np.ndarray, dvn: np.ndarray, mu_static: float,
-                   mu_kinetic: float) -> None:
+                   mu_kinetic: float) -> float:
     """Coulomb friction (eq. 3.5) on the tangential velocity of the contact points, in place.
 
     ``dvn`` is the normal force as a velocity change, |F_N| dt / m. A point whose
     tangential speed is within mu_s dvn stops (sticks); otherwise kinetic
-    friction removes mu_k dvn of it.
+    friction removes mu_k dvn of it. Returns the largest F_t / (mu_s F_n), speed / (mu_s dvn), of a
+    point that stuck.
     """
     vc, nc, dc = v[contact], n[contact], dvn[contact]
     vt = vc - (vc * nc).sum(axis=1)[:, None] * nc
@@ -49,6 +52,8 @@ def apply_friction(v: np.ndarray, n: np.ndarray, contact: np.ndarray, dvn: np.nd
     stick = speed <= mu_static * dc
     scale = np.where(stick, 0.0, np.maximum(0.0, 1.0 - mu_kinetic * dc / np.maximum(speed, 1e-300)))
     v[contact] = vc - (1.0 - scale)[:, None] * vt
+    held = stick & (dc > 0)
+    return float((speed[held] / (mu_static * dc[held])).max()) if held.any() and mu_static > 0 else 0.0
 
 
 def project_out(d: np.ndarray, n: np.ndarray, x: np.ndarray, v: np.ndarray, free: np.ndarray) -> bool:

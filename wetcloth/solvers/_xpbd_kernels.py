@@ -182,10 +182,13 @@ if AVAILABLE:
                 x[p, q] += h * v[p, q]
 
     @_jit
-    def contact_friction(x, x_prev, v, cand, c_d, c_n, c_x0, mass, clamp, mu_s, mu_k, h):
+    def contact_friction(x, x_prev, v, cand, c_d, c_n, c_x0, mass, clamp, mu_s, mu_k, h, f_air, has_air, ratio):
         """Project the candidates out of the object along their tangent planes, Coulomb friction on the
-        substep's tangential motion with the projection's normal force, v <- (x - x_prev) / h, and no
-        velocity into the object at a contact point. Returns the number of contacts."""
+        substep's tangential motion with the normal force (eq. 3.4): the projection's, the film's clamp
+        and the pockets' suction on the point (``f_air``'s part into the object, which the pockets' pass
+        stopped at the object), v <- (x - x_prev) / h, and no velocity into the object at a contact
+        point. Returns the number of contacts; ``ratio[0]`` keeps the largest F_t / (mu_s F_n) of a point
+        that stuck."""
         for p in range(x.shape[0]):
             for q in range(3):
                 v[p, q] = (x[p, q] - x_prev[p, q]) / h
@@ -205,11 +208,17 @@ if AVAILABLE:
             v1 = (x[p, 1] - x_prev[p, 1]) / h
             v2 = (x[p, 2] - x_prev[p, 2]) / h
             dvn = depth / h + clamp[p] * h / mass[p]  # the normal force as a velocity change, |F_N| h / m
+            if has_air:
+                press = -(f_air[p, 0] * n0 + f_air[p, 1] * n1 + f_air[p, 2] * n2)
+                if press > 0.0:
+                    dvn += press * h / mass[p]
             vn = v0 * n0 + v1 * n1 + v2 * n2
             t0, t1, t2 = v0 - vn * n0, v1 - vn * n1, v2 - vn * n2
             speed = np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
             if speed <= mu_s * dvn:
                 scale = 0.0
+                if speed > ratio[0] * mu_s * dvn:
+                    ratio[0] = speed / (mu_s * dvn)
             else:
                 scale = max(0.0, 1.0 - mu_k * dvn / max(speed, 1e-300))
             v0 -= (1.0 - scale) * t0
@@ -233,7 +242,7 @@ if AVAILABLE:
                  gp, g_owner, g_w, g_k, g_pinch, g_base, g_start, g_dir,
                  pt, lab, grad, V_ref, x_ref, K_air, boyle, q_now, cs, P_o, p_entry,
                  cand, c_d, c_n, c_x0, clamp, mu_s, mu_k,
-                 f_air, fc, reaction, counters):
+                 f_air, fc, reaction, counters, friction_ratio):
         """Substeps k_start, k_start + 1, ... of SmallStepsXPBD._step (the NumPy path there is the
         reference; the same operations in the same order), until the pockets need an update: at the
         start of a substep k > k_start where a point touched or lifted (the flags are updated).
@@ -330,11 +339,12 @@ if AVAILABLE:
                 if M > 0:
                     pocket_pass(x, x0, d, n, finite, contact, inv_mass, pt, lab, grad, V_ref, x_ref, K_air, boyle,
                                 q_now, P_o, p_entry, h, cs, lam_p, Vc, f_air)
-            if M > 0 and collect:  # the pressure force the passes applied, for the pull's reaction
+            if M > 0:  # the pressure force the passes applied: friction's load, and the pull's reaction
                 for a in range(M):
                     Vc[a] = lam_p[a] / (h * h)
                 gather_pockets(f_air, pt, lab, grad, Vc)
-            hits = contact_friction(x, x_prev, v, cand, c_d, c_n, c_x0, mass, clamp, mu_s, mu_k, h)
+            hits = contact_friction(x, x_prev, v, cand, c_d, c_n, c_x0, mass, clamp, mu_s, mu_k, h, f_air, M > 0,
+                                    friction_ratio)
             if hits > counters[0]:
                 counters[0] = hits
             for e in range(pin.shape[0]):

@@ -20,9 +20,11 @@ the constraint forces are read from the residual: contact points that the
 object would have to pull are released, free points that would still
 penetrate are added, and the system is solved again from that solution until
 the contact set is consistent (at most ``MAX_PASSES`` solves). Coulomb
-friction then acts on the contact points' tangential velocity (Bridson et
-al. 2002), with the normal force of eq. 3.4 taken from the forces at the
-start of the step.
+friction (eq. 3.5) is part of the same solve: a contact point that stuck is
+held (its tangential velocity prescribed zero), and the constraint's force
+read from the residual is its friction and normal force (eq. 3.4), so a
+stuck point's friction never exceeds mu_s F_n; past it the point slides
+with kinetic friction mu_k F_n against its slip, F_n from the last pass.
 """
 
 from __future__ import annotations
@@ -30,11 +32,11 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ..forces.contact import apply_friction
 from .base import Solver
 
 FREE, NORMAL, FULL = 0, 1, 2
 MAX_PASSES = 12
+STICK_SPEED_M_S = 1e-3  # a contact point that slides slower than this sticks in the next step
 
 
 class ImplicitEuler(Solver):
@@ -46,6 +48,7 @@ class ImplicitEuler(Solver):
         self._base_dt = None
         self.last_iterations = 0
         self.dv_guess = np.zeros((model.n_points, 3))
+        self.stuck = np.ones(model.n_points, bool)  # which contact points stuck in the last step
 
 
     # -- the sparse pattern ---------------------------------------------------------
@@ -133,41 +136,78 @@ class ImplicitEuler(Solver):
         else:
             cand = np.zeros(m.n_points, bool)
             v_land = np.zeros(m.n_points)
-        # Normal force of eq. 3.4: the part of the forces at the start of the step that
-        # presses a point into the object (gravity + pressure + adhesion - lifting springs).
-        # The film's suction at contact beyond its traction adds to friction's normal force.
-        fn = np.maximum(-(f * n).sum(axis=1), 0.0) + self.forces.film_clamp_n if self.contact else None
+        # Coulomb friction inside the solve (eq. 3.4, 3.5): a contact point that stuck is held, tangential
+        # velocity zero; the constraint's force r is read from the residual, its normal part the normal
+        # force F_n (what presses the point on, the pockets' suction included), and the film's clamp adds
+        # to it for friction. A held point whose tangential constraint force passes mu_s (F_n + clamp)
+        # slides, feeling kinetic friction mu_k (F_n + clamp) against its slip, that F_n from the last pass;
+        # a sliding point whose slip would turn against its friction sticks again.
+        clamp = self.forces.film_clamp_n
+        stick = self.stuck.copy()
+        friction = np.zeros_like(v)  # kinetic friction on the sliding points (N)
+        slide_dir = np.zeros_like(v)  # and its direction
+        if self.contact:
+            vt = v - (v * n).sum(axis=1)[:, None] * n
+            speed = np.sqrt((vt * vt).sum(axis=1))
+            moving = speed > STICK_SPEED_M_S
+            slide_dir[moving] = -vt[moving] / speed[moving, None]
+        fn = np.zeros(m.n_points)
         self.last_iterations = 0
         self.last_passes = 0
         for attempt in range(MAX_PASSES):
             ctype[self.free] = FREE
-            ctype[cand] = NORMAL
+            ctype[cand & ~stick] = NORMAL
+            ctype[cand & stick] = FULL
             self._contact_targets(z, v, n, v_land, cand)
-            dv = self._pcg(b, z, ctype, n, dt_s)
+            full = cand & stick
+            z[full] = v_land[full, None] * n[full] - v[full]
+            b_eff = b + dt_s * np.where(cand[:, None] & ~stick[:, None], friction, 0.0)
+            dv = self._pcg(b_eff, z, ctype, n, dt_s)
             self.dv_guess = dv
             self.last_passes += 1
             if not self.contact or attempt == MAX_PASSES - 1:
                 break
-            # Contact points the object would have to pull are released; free points
-            # that would still penetrate are added; then the system is solved again,
-            # starting from this solution. A point held one step too long while the
-            # pinch rises stores tension that snaps back, so the passes go on until
-            # the contact set is consistent (as a lifted tent peels a ring a pass).
-            r = (self._matvec(dv, dt_s) - b) / dt_s
-            release = cand & ((r * n).sum(axis=1) < 0.0)
+            # The constraint forces; contact points the object would have to pull are released; free
+            # points that would still penetrate are added; the sets of stuck and sliding points follow
+            # the cone; then the system is solved again from this solution. A point held one step too
+            # long while the pinch rises stores tension that snaps back, so the passes go on until the
+            # sets are consistent (as a lifted tent peels a ring a pass).
+            r = (self._matvec(dv, dt_s) - b_eff) / dt_s
+            fn_new = (r * n).sum(axis=1)
+            ft = r - fn_new[:, None] * n
+            ft_norm = np.sqrt((ft * ft).sum(axis=1))
+            release = cand & (fn_new < 0.0)
             pen = self.free & ~cand & np.isfinite(d) & (((v + dv) * n).sum(axis=1) < v_land - 1e-9)
-            if not (release.any() or pen.any()):
+            load = np.maximum(fn_new, 0.0) + clamp
+            slip = cand & stick & ~release & (ft_norm > m.friction_static * load * (1 + 1e-9))
+            slide_dir[slip] = ft[slip] / ft_norm[slip, None]  # the friction takes over the hold's direction
+            vn = v + dv
+            vt_new = vn - (vn * n).sum(axis=1)[:, None] * n
+            stop = cand & ~stick & ((vt_new * slide_dir).sum(axis=1) > 0.0)  # friction would drive it
+            changed_load = (cand & ~stick & (np.abs(fn_new - fn) > 0.01 * load)).any()
+            fn = fn_new
+            friction = m.friction_kinetic * load[:, None] * slide_dir
+            if not (release.any() or pen.any() or slip.any() or stop.any() or changed_load):
                 break
+            stick = (stick & ~slip) | stop | pen
             cand = (cand & ~release) | pen
         v += dv
-        if self.contact and cand.any():
-            # Coulomb friction with the eq. 3.4 normal force as a velocity change.
-            apply_friction(v, n, cand, fn * dt_s / mass, m.friction_static, m.friction_kinetic)
+        if self.contact:
+            on = cand
+            vt = v - (v * n).sum(axis=1)[:, None] * n
+            self.stuck = ~on | (stick & on) | (np.sqrt((vt * vt).sum(axis=1)) < STICK_SPEED_M_S)
+            held = on & stick
+            if held.any():
+                r = (self._matvec(dv, dt_s) - b_eff) / dt_s
+                fn_h = np.maximum((r[held] * n[held]).sum(axis=1), 0.0) + clamp[held]
+                ft = r[held] - (r[held] * n[held]).sum(axis=1)[:, None] * n[held]
+                state.friction_ratio_max = float((np.sqrt((ft * ft).sum(axis=1))
+                                                  / np.maximum(m.friction_static * fn_h, 1e-300)).max())
         x += dt_s * v
         x[pin] = targets
         self.finish_positions(state)
         if len(pin):
-            r = (self._matvec(dv, dt_s) - b) / dt_s  # the pinches' constraint forces
+            r = (self._matvec(dv, dt_s) - b_eff) / dt_s  # the pinches' constraint forces
             self.store_pinch_forces(state, r[pin])
 
     def _damping_matvec(self, p: np.ndarray) -> np.ndarray:

@@ -42,8 +42,10 @@ class SymplecticEuler(Solver):
         self.last_substeps = n_sub
         h = dt_s / n_sub
         reaction = np.zeros((len(self.pinned), 3))
+        self._ratio = 0.0
         for k in range(n_sub):
             reaction += self._substep(state, control, h, state.t_s + k * h)
+        state.friction_ratio_max = self._ratio
         self.store_pinch_forces(state, reaction / n_sub)
 
     def _substep(self, state, control, h: float, t_s: float) -> np.ndarray:
@@ -58,8 +60,9 @@ class SymplecticEuler(Solver):
         v[pin] = (targets - x[pin]) / h
         reaction = np.asarray(m.mass_kg)[pin, None] * (v[pin] - v_pin_old) / h - f[pin]
         if self.contact:
-            resolve_contact(v, d, n, self.free, h, m.friction_static, m.friction_kinetic,
-                            self.forces.film_clamp_n * (h / np.asarray(m.mass_kg)))
+            self._ratio = max(self._ratio, resolve_contact(v, d, n, self.free, h, m.friction_static,
+                                                           m.friction_kinetic,
+                                                           self.forces.film_clamp_n * (h / np.asarray(m.mass_kg))))
         x += h * v
         x[pin] = targets
         self.finish_positions(state)

@@ -138,6 +138,7 @@ class SmallStepsXPBD(Solver):
         offs = np.concatenate([[0], np.cumsum(sizes)])
         self.lam_fam = [self.lam_flat[offs[q]:offs[q + 1]].reshape(f.rest.shape) for q, f in enumerate(self.families)]
         self._dummy = np.zeros((1, 3))
+        self._ratio = np.zeros(1)  # the largest F_t / (mu_s F_n) of a point that stuck in the step
         # Bending: stencils (a, b, c) along rows and columns, stiffness B / h_s^2 each.
         self.bending = m.has("bending")
         if self.bending:
@@ -274,6 +275,7 @@ class SmallStepsXPBD(Solver):
         dk = np.empty(N)
         f = np.empty_like(x)
         self.last_contacts = 0
+        self._ratio[0] = 0.0
         reaction = np.zeros((len(pin), 3))
         for k in range(n_sub):
             targets = self.advance_pinches(state, control, h, state.t_s + k * h)
@@ -316,10 +318,10 @@ class SmallStepsXPBD(Solver):
                 if air is not None and M:
                     self._pocket_pass(pockets, x, x0, d, n, finite, h, lam_p)
             f_air = None
-            if air is not None and M and fc is not None:  # the pressure force the passes applied, for the pull's reaction
+            if air is not None and M:  # the pressure force the passes applied: friction's load, the pull's reaction
                 f_air = self._gather_pockets(pt, lab, g, lam_p / (h * h), N)
             # Contact, friction, velocities.
-            hits = self._contact(x, x_prev, v, cand, c_d, c_n, c_x0, clamp, h)
+            hits = self._contact(x, x_prev, v, cand, c_d, c_n, c_x0, clamp, h, f_air)
             self.last_contacts = max(self.last_contacts, hits)
             if len(pin):
                 v[pin] = (targets - x_prev[pin]) / h
@@ -327,6 +329,7 @@ class SmallStepsXPBD(Solver):
                     other = f[pin] + fc[pin] / (h * h) + (f_air[pin] if f_air is not None else 0.0)
                     reaction = self.mass[pin, None] * (v[pin] - v_old_pin) / h - other
         self.last_iterations = n_sub * self.iterations
+        state.friction_ratio_max = float(self._ratio[0])
         self.finish_positions(state)
         if len(pin):
             self.store_pinch_forces(state, reaction)
@@ -348,6 +351,7 @@ class SmallStepsXPBD(Solver):
         fc = np.zeros_like(x)
         reaction = np.zeros((len(pin), 3))
         counters = np.zeros(1, np.int64)
+        ratio = np.zeros(1)
         heights = np.asarray(state.pinch_height_m, float).copy()
         si, sj, rest, k_s, c_s = self.sweep
         st = self.st if self.bending else np.zeros((0, 3), np.int64)
@@ -382,11 +386,12 @@ class SmallStepsXPBD(Solver):
                 si, sj, rest, k_s, c_s, self.ratio, self.lam_flat, self.bending, st, st_w, kb, lam_bend,
                 self.iterations, gp, g_owner, g_w, g_k, g_pinch, g_base, g_start, g_dir, *pockets, P_o, m.entry_pressure_pa,
                 cand, c_d, c_n, c_x0, c["clamp"], m.friction_static, m.friction_kinetic,
-                f_air, fc, reaction, counters)
+                f_air, fc, reaction, counters, ratio)
             self._air_age += h * (k_next - k - 1)  # the substeps started inside the loop
             k = k_next
         state.pinch_height_m = heights
         self.last_contacts = int(counters[0])
+        state.friction_ratio_max = float(ratio[0])
         self.last_iterations = n_sub * self.iterations
         self.finish_positions(state)
         if len(pin):
@@ -421,7 +426,7 @@ class SmallStepsXPBD(Solver):
         N = m.n_points
         clamp = getattr(self.forces, "film_clamp_n", None)
         return dict(
-            gravity=np.asarray(m.gravity_m_s2, float),
+            gravity=np.asarray(self.forces.gravity_m_s2, float),
             drag_keep=self.mass / (self.mass + h * np.asarray(m.drag_n_s_m)) if m.has("drag") else np.ones(N),
             adh_t=(m.adhesion_pa * np.asarray(m.area_m2) if m.has("adhesion") and self.contact else np.zeros(N)),
             clamp=np.zeros(N) if clamp is None else np.asarray(clamp, float))
@@ -442,11 +447,13 @@ class SmallStepsXPBD(Solver):
         x_prev[:] = x
         x += h * v
 
-    def _contact(self, x, x_prev, v, cand, c_d, c_n, c_x0, clamp, h) -> int:
+    def _contact(self, x, x_prev, v, cand, c_d, c_n, c_x0, clamp, h, f_air=None) -> int:
         m = self.model
         if self.compiled:
             return int(kernels.contact_friction(x, x_prev, v, cand, c_d, c_n, c_x0, self.mass, clamp,
-                                                m.friction_static, m.friction_kinetic, h))
+                                                m.friction_static, m.friction_kinetic, h,
+                                                self._dummy if f_air is None else f_air, f_air is not None,
+                                                self._ratio))
         hits = 0
         if len(cand):
             gap = c_d + np.einsum("ij,ij->i", x[cand] - c_x0, c_n)
@@ -460,9 +467,12 @@ class SmallStepsXPBD(Solver):
             contact[pts] = True
             dvn = np.zeros(m.n_points)
             dvn[pts] = depth / h + clamp[pts] * h / self.mass[pts]  # the normal force as a velocity change
+            if f_air is not None:  # the pockets' suction on the point, which their pass stopped at the object
+                dvn[pts] += np.maximum(-np.einsum("ij,ij->i", f_air[pts], nn), 0.0) * h / self.mass[pts]
             full_n = np.zeros_like(x)
             full_n[pts] = nn
-            apply_friction(vs, full_n, contact, dvn, m.friction_static, m.friction_kinetic)
+            self._ratio[0] = max(self._ratio[0], apply_friction(vs, full_n, contact, dvn, m.friction_static,
+                                                                m.friction_kinetic))
             x[pts] = x_prev[pts] + h * vs[pts]
         v[:] = (x - x_prev) / h
         if hits:
