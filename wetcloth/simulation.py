@@ -13,6 +13,7 @@ from .control import Control
 from .model import Model, build_model
 from .scene import load_scene
 from .solvers import make_solver
+from .start import settled
 
 FRAME_S = 1.0 / 60.0
 
@@ -27,8 +28,8 @@ class Simulation:
     """
 
     def __init__(self, model: Model):
-        self.model = model
-        self.state = model.initial_state()
+        self.model, self.state = settled(model)  # trapped air: the cloth starts settled over it (wetcloth.start)
+        model = self.model
         self.control = Control.from_model(model)
         self.solver = make_solver(model)
         self.wall_s = 0.0

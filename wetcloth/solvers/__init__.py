@@ -2,15 +2,16 @@
 
 from .base import Solver
 from .implicit import ImplicitEuler
-from .projective import ProjectiveDynamics
+from .newton import NewtonEuler
 from .symplectic import SymplecticEuler
 from .xpbd import SmallStepsXPBD
 
-SOLVERS = {"symplectic": SymplecticEuler, "implicit": ImplicitEuler, "projective": ProjectiveDynamics, "xpbd": SmallStepsXPBD}
+SOLVERS = {"symplectic": SymplecticEuler, "implicit": ImplicitEuler, "xpbd": SmallStepsXPBD,
+           "newton": NewtonEuler}
 
 
 def make_solver(model, integrator: str | None = None) -> Solver:
     return SOLVERS[integrator or model.integrator](model)
 
 
-__all__ = ["Solver", "ImplicitEuler", "ProjectiveDynamics", "SymplecticEuler", "SmallStepsXPBD", "SOLVERS", "make_solver"]
+__all__ = ["Solver", "ImplicitEuler", "SymplecticEuler", "SmallStepsXPBD", "NewtonEuler", "SOLVERS", "make_solver"]

@@ -1,0 +1,179 @@
+"""The Newton integrator's per-element loops as numba kernels (see newton.py).
+
+The springs' energy, gradient and projected Hessian blocks, the system's 3 x 3
+blocks on the point pattern and the reduced system's rows are loops over ten
+thousand elements of a few flops each: as NumPy they would be tens of calls per
+iteration, compiled they are one each.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def springs(x, xn, si, sj, rest, k, c, ratio, h, grad, blocks, want_blocks):
+    """Energy of the springs and their damping's dissipation potential at ``x``; adds the gradient to
+    ``grad`` and, if ``want_blocks``, writes each spring's projected Hessian block into ``blocks``.
+
+    E_s = k_s / 2 (l - L)^2 with k_s = k in tension, ratio k in compression; D_s = c / (2 h) (l - l_n)^2,
+    whose gradient is the damping force c dl/dt along the spring (backward Euler). The block of
+    d2(E_s + D_s) at x_j x_j is (k_s + c / h) u u^T + max(f / l, 0) (I - u u^T) with f = k_s (l - L)
+    + c (l - l_n) / h: the transverse part only where the spring pulls (a compressed spring buckles,
+    which would make the system indefinite)."""
+    E = 0.0
+    for s in range(si.shape[0]):
+        i = si[s]
+        j = sj[s]
+        d0 = x[j, 0] - x[i, 0]
+        d1 = x[j, 1] - x[i, 1]
+        d2 = x[j, 2] - x[i, 2]
+        l = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        e0 = xn[j, 0] - xn[i, 0]
+        e1 = xn[j, 1] - xn[i, 1]
+        e2 = xn[j, 2] - xn[i, 2]
+        ln = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        stretch = l - rest[s]
+        ks = k[s] if stretch > 0.0 else ratio * k[s]
+        cs = c[s] / h
+        E += 0.5 * ks * stretch * stretch + 0.5 * cs * (l - ln) * (l - ln)
+        f = ks * stretch + cs * (l - ln)
+        inv = 1.0 / max(l, 1e-15)
+        u0 = d0 * inv
+        u1 = d1 * inv
+        u2 = d2 * inv
+        grad[j, 0] += f * u0
+        grad[j, 1] += f * u1
+        grad[j, 2] += f * u2
+        grad[i, 0] -= f * u0
+        grad[i, 1] -= f * u1
+        grad[i, 2] -= f * u2
+        if want_blocks:
+            a = ks + cs
+            b = max(f * inv, 0.0)
+            u = (u0, u1, u2)
+            for p in range(3):
+                for q in range(3):
+                    blocks[s, p, q] = (a - b) * u[p] * u[q] + (b if p == q else 0.0)
+    return E
+
+
+@_jit
+def springs_energy(x, xn, si, sj, rest, k, c, ratio, h):
+    """:func:`springs`' energy alone (for the line search)."""
+    E = 0.0
+    for s in range(si.shape[0]):
+        i = si[s]
+        j = sj[s]
+        d0 = x[j, 0] - x[i, 0]
+        d1 = x[j, 1] - x[i, 1]
+        d2 = x[j, 2] - x[i, 2]
+        l = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        e0 = xn[j, 0] - xn[i, 0]
+        e1 = xn[j, 1] - xn[i, 1]
+        e2 = xn[j, 2] - xn[i, 2]
+        ln = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        stretch = l - rest[s]
+        ks = k[s] if stretch > 0.0 else ratio * k[s]
+        E += 0.5 * ks * stretch * stretch + 0.5 * (c[s] / h) * (l - ln) * (l - ln)
+    return E
+
+
+@_jit
+def reduce(vec, dof, ndof, frame, out):
+    """out[dof[i] + p] = frame[i, p] . vec[i] for the moving points: a per-point vector in reduced
+    coordinates."""
+    for i in range(dof.shape[0]):
+        for p in range(ndof[i]):
+            out[dof[i] + p] = frame[i, p, 0] * vec[i, 0] + frame[i, p, 1] * vec[i, 1] + frame[i, p, 2] * vec[i, 2]
+
+
+@_jit
+def expand(red, dof, ndof, frame, out):
+    """The inverse of :func:`reduce`: out[i] = sum_p red[dof[i] + p] frame[i, p] (zero for held points)."""
+    for i in range(dof.shape[0]):
+        out[i, 0] = 0.0
+        out[i, 1] = 0.0
+        out[i, 2] = 0.0
+        for p in range(ndof[i]):
+            r = red[dof[i] + p]
+            out[i, 0] += r * frame[i, p, 0]
+            out[i, 1] += r * frame[i, p, 1]
+            out[i, 2] += r * frame[i, p, 2]
+
+
+@_jit
+def block_values(n_blocks, diag_slot, diag, si, sj, spring_slots, blocks, bend_slot, bend_val, grip_slot, grip_val):
+    """The system's 3 x 3 blocks on the point pattern (``n_blocks`` of them): per point its diagonal
+    block, each spring's block at (i, i), (j, j) and minus it at (i, j), (j, i) (``spring_slots`` (S, 4)),
+    the bending matrix's scalar entries and the grip's k_q w_i w_j times the identity."""
+    H = np.zeros((n_blocks, 3, 3))
+    for i in range(diag_slot.shape[0]):
+        H[diag_slot[i]] += diag[i]
+    for s in range(si.shape[0]):
+        for p in range(3):
+            for q in range(3):
+                b = blocks[s, p, q]
+                H[spring_slots[s, 0], p, q] += b
+                H[spring_slots[s, 1], p, q] += b
+                H[spring_slots[s, 2], p, q] -= b
+                H[spring_slots[s, 3], p, q] -= b
+    for e in range(bend_slot.shape[0]):
+        for p in range(3):
+            H[bend_slot[e], p, p] += bend_val[e]
+    for e in range(grip_slot.shape[0]):
+        for p in range(3):
+            H[grip_slot[e], p, p] += grip_val[e]
+    return H
+
+
+@_jit
+def reduced_csr(indptr, indices, H, dof, ndof, frame, n_red):
+    """The reduced system as CSR (symmetric, so also its CSC): each moving point's rows, with the blocks
+    F_i H_ij F_j^T of its moving neighbours j in column order, the frames' first ndof rows."""
+    N = dof.shape[0]
+    rowptr = np.zeros(n_red + 1, np.int64)
+    for i in range(N):
+        if ndof[i] == 0:
+            continue
+        w = 0
+        for e in range(indptr[i], indptr[i + 1]):
+            w += ndof[indices[e]]
+        for p in range(ndof[i]):
+            rowptr[dof[i] + p + 1] = w
+    for r in range(n_red):
+        rowptr[r + 1] += rowptr[r]
+    cols = np.empty(rowptr[n_red], np.int64)
+    vals = np.empty(rowptr[n_red])
+    T = np.empty((3, 3))
+    for i in range(N):
+        ki = ndof[i]
+        if ki == 0:
+            continue
+        fill = np.zeros(3, np.int64)
+        for e in range(indptr[i], indptr[i + 1]):
+            j = indices[e]
+            kj = ndof[j]
+            if kj == 0:
+                continue
+            # T = F_i H_ij (rows of F_i), then the columns F_j^T
+            for p in range(ki):
+                for b in range(3):
+                    v = 0.0
+                    for a in range(3):
+                        v += frame[i, p, a] * H[e, a, b]
+                    T[p, b] = v
+            for p in range(ki):
+                r = dof[i] + p
+                base = rowptr[r] + fill[p]
+                for q in range(kj):
+                    v = 0.0
+                    for b in range(3):
+                        v += T[p, b] * frame[j, q, b]
+                    cols[base + q] = dof[j] + q
+                    vals[base + q] = v
+                fill[p] += kj
+    return rowptr, cols, vals

@@ -1,0 +1,652 @@
+"""Backward Euler as a minimisation: one implicit step per frame, solved by Newton's method.
+
+A step of h from (x_n, v_n) finds the positions x that minimise the incremental potential
+
+    Phi(x) = 1/(2 h^2) |x - x_n - h v_n|_M^2 + E(x) + D(x)
+
+(Martin et al. 2011, "Example-based elastic materials"; Gast et al. 2015, "Optimization
+integrator for large time steps"), with v = (x - x_n) / h, subject to contact. E holds
+every conservative effect the scene has: springs (thesis's mass-spring cloth) and
+bending, gravity (eq. 3.3), the film's cohesive adhesion (eq. 3.6), the fingertip's
+grip and the air of every sealed pocket, P_o V - K ln V (eq. 3.7 to 3.10 as an energy,
+forces/pressure.py). D holds the dissipation potentials: the springs' damping
+c / (2 h) (l - l_n)^2, the air drag b / (2 h) |x - x_n|^2 and kinetic friction.
+Every force is then the gradient of Phi, so the step is the backward Euler step of
+the same model the other integrators step, whatever its size.
+
+Newton's method with projected (positive semi-definite) Hessians and a backtracking
+line search on Phi, so an iteration cannot increase the potential: a compressed spring
+keeps only its axial stiffness, the adhesion's concave law and the volume's curvature
+stay out of the matrix (except the rim ramp's part, which is positive), and each
+sealed pocket adds its rank-one Boyle term (K / V^2) g g^T through the Woodbury
+identity, never assembled. An iteration whose line search cannot decrease Phi is
+counted in ``state.solver_failures``.
+
+Contact and Coulomb friction (eq. 3.4, 3.5), as projected Newton on bound constraints
+(Bertsekas 1982) with the stuck points held:
+
+* every moving point is bounded by the object (its tangent plane at the nearest surface
+  point); one on it that the other forces press on it moves in that plane only, in each
+  iteration's system, and the line search projects what would go in;
+* a contact point that stuck in the last step is held where it is, tangentially, but
+  free to lift off (then it is free); its friction is the constraint's tangential
+  reaction, its normal force the normal reaction, both read from dPhi/dx: the part of
+  all other forces (gravity, adhesion, springs, the pockets' suction) that presses it on,
+  to which the film's clamp adds for friction (forces/adhesion.py). Where the tangential
+  reaction passes mu_s times that, the point slides, so a stuck point's friction never
+  exceeds mu_s F_n (tested);
+* a point that slid feels kinetic friction mu_k F_n against its slip, F_n lagged from the
+  last step (as incremental potential contact does: Li et al. 2020), smoothed below a
+  slip speed of ``FRICTION_SLIP_M_S`` so that its potential is smooth; it sticks again in
+  the next step if it slid slower than ``STICK_SPEED_M_S``;
+* only the points off the object and the contact points within ``BAND_RINGS`` rings of
+  them (the rim's band) are in the system; the contact points further in are held, and
+  the step checks at its end that they press on the object within their cone, widening
+  the band where one does not.
+
+Within a step the pockets' labels and air are fixed (their air is carried over, leaks
+and passes the rim's valve when they are relabelled at the step's start), their
+triangles widened by a ring of points so that a rim that lifts within the step adds
+its volume to the pocket as it rises; at a pocket's valve the pressure is held (air
+flows) and its energy continues linearly; gaps and normals follow each point's tangent
+plane at its nearest surface point (exact over a plane), with one exact projection onto
+the object at the end.
+
+The linear system over the moving coordinates is factored by SuperLU (a symmetric
+fill-reducing order); its factor preconditions conjugate gradients for the next solves
+while the coordinates stay the same.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ..forces.contact import update_touching
+from ..forces.pressure import _air_energy_j
+from ..scene import SceneError
+from . import _newton_kernels as kernels
+from .base import Solver
+
+# A point's state in a step: free (it moves, bounded by the object, with kinetic friction if it slid on it),
+# held tangentially where it stuck (it may still lift off), held (a contact point away from the rim's band),
+# or pinned; and, for one iteration's system, free on the object and pressed on it (in its tangent plane).
+FREE, TANGENT, NORMAL, STUCK, PINNED = 0, 1, 2, 3, 4
+FRICTION_SLIP_M_S = 1e-2  # kinetic friction is smoothed below this slip speed
+STICK_SPEED_M_S = 1e-3  # a contact point that slid slower than this over a step sticks in the next
+ARMIJO = 1e-4
+PCG_RTOL = 1e-4  # an earlier factor preconditions conjugate gradients to this relative residual...
+PCG_MAX_ITERATIONS = 8  # ...within this many iterations, or the system is factored afresh
+BAND_RINGS = 2
+UPDATE_MOVE_M = 1e-4  # once an iteration moves no point further than this, held points past their cone slide  # contact points within this many rings of a moving one move too (the rim's band)
+MAX_HALVINGS = 30
+
+
+def _friction_f0(y: np.ndarray, eps: float) -> np.ndarray:
+    """IPC's smoothed |u| (Li et al. 2020): y^2 / eps - y^3 / (3 eps^2) + eps / 3 below eps, y above."""
+    return np.where(y < eps, y * y / eps - y**3 / (3.0 * eps * eps) + eps / 3.0, y)
+
+
+def _friction_f1(y: np.ndarray, eps: float) -> np.ndarray:
+    """f0's derivative, the friction force's share of mu F_n: 2 y / eps - y^2 / eps^2 below eps, 1 above."""
+    return np.where(y < eps, 2.0 * y / eps - y * y / (eps * eps), 1.0)
+
+
+class NewtonEuler(Solver):
+    name = "newton"
+
+    def __init__(self, model):
+        super().__init__(model)
+        m = model
+        if m.has("air") and m.pressure_force != "gradient":
+            raise SceneError(
+                f"air.pressure_force = {m.pressure_force!r} is not allowed with solver.integrator = 'newton': it "
+                "minimises a potential, and only 'gradient' is the gradient of the air's energy")
+        self.N = m.n_points
+        self.mass = np.asarray(m.mass_kg, float)
+        self.drag = np.asarray(m.drag_n_s_m, float)
+        sp_ = self.forces.springs
+        self.si, self.sj = np.ascontiguousarray(sp_.i), np.ascontiguousarray(sp_.j)
+        self.rest, self.k = np.asarray(m.rest_length_m, float), np.asarray(m.stiffness_n_m, float)
+        self.c = np.asarray(m.damping_n_s_m, float) if self.forces.damping else np.zeros_like(self.k)
+        self.ratio = float(m.scene["cloth"]["compression_ratio"])
+        self.blocks = np.zeros((len(self.si), 3, 3))
+        self.bending = m.bending.tocsr() if m.has("bending") else None
+        if self.bending is not None:
+            coo = self.bending.tocoo()
+            self.bend = (coo.row.astype(np.int64), coo.col.astype(np.int64), coo.data.astype(float))
+        else:
+            self.bend = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+        grip = self.forces.grip
+        if grip is not None:
+            order = np.argsort(grip.owner, kind="stable")
+            self.grip_pts = np.ascontiguousarray(grip.points[order])
+            self.grip_w = np.ascontiguousarray(grip.weight[order])
+            self.grip_start = np.searchsorted(grip.owner[order], np.arange(grip.n_groups + 1)).astype(np.int64)
+            self.grip_k = np.asarray(grip.k, float)
+        else:
+            self.grip_pts, self.grip_w = np.zeros(0, np.int64), np.zeros(0)
+            self.grip_start, self.grip_k = np.zeros(1, np.int64), np.zeros(0)
+        self._build_pattern()
+        self.adh_t = (m.adhesion_pa * np.asarray(m.area_m2) if m.has("adhesion") else np.zeros(self.N))
+        self.clamp = np.asarray(self.forces.film_clamp_n, float)
+        sol = m.scene["solver"]
+        self.tol_m = float(sol["newton_tolerance_m"])
+        self.max_iterations = int(sol["newton_max_iterations"])
+        # Carried between steps: which contact points stuck, and their normal forces (friction's lag).
+        self.stuck = np.ones(self.N, bool)
+        self.load = np.zeros(self.N)  # the normal load (N) of each contact point's friction, from the last step
+        self._adjacency = self.forces.air.adjacency if self.forces.air is not None else self._grid_adjacency(model)
+        self.last_iterations = 0
+        self.last_set_updates = 0
+        self.last_dofs = 0
+        self.cost_s = {}
+        self._factor = None  # the last factor of the reduced system, reused to precondition the next solves
+        self.factorisations = 0
+        self.pcg_iterations = 0
+        self.trace = None  # a list to append (iteration, step length, move, Phi before, Phi after, dofs) to
+
+    def _build_pattern(self) -> None:
+        """The point-level pattern of the system (3 x 3 blocks): the diagonal, the springs, the bending
+        matrix and each grip group; and each term's block slots in it (built once)."""
+        N = self.N
+        br, bc, bv = self.bend
+        gr, gc, gv = [], [], []
+        for q in range(len(self.grip_k)):
+            pts = self.grip_pts[self.grip_start[q]:self.grip_start[q + 1]]
+            w = self.grip_w[self.grip_start[q]:self.grip_start[q + 1]]
+            a, b = np.meshgrid(np.arange(len(pts)), np.arange(len(pts)), indexing="ij")
+            gr.append(pts[a.ravel()]), gc.append(pts[b.ravel()]), gv.append(self.grip_k[q] * w[a.ravel()] * w[b.ravel()])
+        grip_r = np.concatenate(gr) if gr else np.zeros(0, np.int64)
+        grip_c = np.concatenate(gc) if gc else np.zeros(0, np.int64)
+        self.grip_val = np.concatenate(gv) if gv else np.zeros(0)
+        rows = np.concatenate([np.arange(N), self.si, self.sj, br, grip_r])
+        cols = np.concatenate([np.arange(N), self.sj, self.si, bc, grip_c])
+        P = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(N, N))
+        P.sum_duplicates()
+        P.sort_indices()
+        self._indptr, self._indices = P.indptr.astype(np.int64), P.indices.astype(np.int64)
+        key = self._indptr  # slot of (r, c): its position in row r
+
+        def slot(r, c):
+            r, c = np.asarray(r, np.int64), np.asarray(c, np.int64)
+            out = np.empty(len(r), np.int64)
+            for k in range(len(r)):  # (once, at start-up)
+                lo, hi = key[r[k]], key[r[k] + 1]
+                out[k] = lo + np.searchsorted(self._indices[lo:hi], c[k])
+            return out
+
+        self._diag_slot = slot(np.arange(N), np.arange(N))
+        self._spring_slots = np.stack([slot(self.si, self.si), slot(self.sj, self.sj), slot(self.si, self.sj),
+                                       slot(self.sj, self.si)], axis=1)
+        self._bend_slot = slot(br, bc)
+        self._grip_slot = slot(grip_r, grip_c)
+
+    # -- the potential ------------------------------------------------------------------------
+    def _air_terms(self, x, want_grad):
+        """The air's energy at x, its gradient (N, 3) and what the Hessian needs of it: per pocket
+        Boyle's stiffness, the gradient pairs (for Woodbury) and the rim's stiffness per point.
+
+        The energy is the air's at fixed K with the rim's valve (AirPockets.energy_j: Boyle's law between
+        the pressures the valve holds, P - P_o at -+p_entry past them). Where a pocket sits at a valve's
+        pressure its stiffness is Boyle's one way and none the other: the valve's state
+        (``self._valve``, closed or open to air in or out, updated where a step converges) picks it."""
+        a = self._air
+        if a is None:
+            return 0.0, None, None
+        air = self.forces.air
+        d = a["d0"] + ((x - a["x0"]) * a["n0"]).sum(axis=1)
+        vol, _, area_t = air.measure_on(a["tris"], a["tri_label"], a["M"], x, d, a["n0"])
+        self._vol = vol
+        valve, K, floor, sealed = self._valve, a["K"], a["floor"], a["sealed"]
+        E = air.energy_j(K, vol, floor, sealed)
+        if not want_grad:
+            return E, None, None
+        q, stiff = air.pressure_difference_pa(K, vol, floor, sealed)
+        # At the valve's kink (the pressure at -+p_entry to within 1e-6 P_o) Boyle's stiffness holds one way
+        # only: the valve's state says which way the step goes.
+        v_eff = np.maximum(np.maximum(vol, floor), 1e-18)
+        q_raw = K / v_eff - self._P_o
+        kink = sealed & (vol > floor) & (np.abs(np.abs(q_raw) - self._p_e) <= 1e-6 * self._P_o)
+        stiff = np.where(kink, np.where(valve == 0, K / v_eff**2, 0.0), stiff)
+        force, grad, rim_k = air.loads_on(a["tris"], a["tri_label"], a["pair"], len(a["pair_point"]), x, d, a["n0"],
+                                          q, area_t)
+        self._q = q
+        return E, -force, (stiff, grad, rim_k)
+
+    def _potential(self, x, want_grad=True):
+        """Phi(x) and, if asked, its gradient (N, 3) and what the Hessian needs."""
+        h, m = self._h, self.model
+        dx_hat = x - self._x_hat
+        step = x - self._xn
+        mass = self.mass
+        E = 0.5 * float((mass[:, None] * dx_hat * dx_hat).sum()) / (h * h)
+        E += 0.5 * float((self.drag[:, None] * step * step).sum()) / h
+        E -= float((mass[:, None] * x * self._gravity).sum())
+        grad = None
+        if want_grad:
+            grad = mass[:, None] * dx_hat / (h * h) + self.drag[:, None] * step / h - mass[:, None] * self._gravity
+            E += kernels.springs(x, self._xn, self.si, self.sj, self.rest, self.k, self.c, self.ratio, h, grad,
+                                 self.blocks, True)
+        else:
+            E += kernels.springs_energy(x, self._xn, self.si, self.sj, self.rest, self.k, self.c, self.ratio, h)
+        if self.bending is not None:
+            Kx = self.bending @ x
+            E += 0.5 * float((x * Kx).sum())
+            if want_grad:
+                grad += Kx
+        grip = self.forces.grip
+        if grip is not None:
+            r = grip.targets(self._heights) - grip.means(x)  # (Q, 3)
+            E += 0.5 * float((grip.k[:, None] * r * r).sum())
+            if want_grad:
+                grad[grip.points] -= (grip.weight * grip.k[grip.owner])[:, None] * r[grip.owner]
+        if self.contact:
+            g = self._d0 + ((x - self._xn) * self._n0).sum(axis=1)
+            if self.adh_t.any():
+                delta = m.capillary_range_m
+                gc = np.clip(g, None, delta)
+                # -t_0 A (delta - g)^2 / (2 delta) within the range, continued linearly below contact
+                inside = np.where(gc >= 0.0, -self.adh_t * (delta - gc) ** 2 / (2.0 * delta),
+                                  -self.adh_t * delta / 2.0 + self.adh_t * gc)
+                E += float(inside.sum())
+                if want_grad:
+                    slope = np.where(gc >= 0.0, self.adh_t * (delta - gc) / delta, self.adh_t) * (g < delta)
+                    grad += slope[:, None] * self._n0
+        air_E, air_g, air_h = self._air_terms(x, want_grad)
+        E += air_E
+        if want_grad and air_g is not None:
+            grad += air_g
+        fr = self._friction
+        if fr is not None and len(fr["pts"]):
+            u = x[fr["pts"]] - self._xn[fr["pts"]]
+            ut = u - (u * fr["n"]).sum(axis=1)[:, None] * fr["n"]
+            y = np.sqrt((ut * ut).sum(axis=1))
+            E += float((fr["mu_lam"] * _friction_f0(y, fr["eps"])).sum())
+            if want_grad:
+                f1 = _friction_f1(y, fr["eps"])
+                grad[fr["pts"]] += (fr["mu_lam"] * f1 / np.maximum(y, 1e-300))[:, None] * ut * (y > 0)[:, None]
+        if want_grad:
+            return E, grad, air_h
+        return E
+
+    # -- the linear system ----------------------------------------------------------------------
+    def _frames(self, status):
+        """Per point its number of moving coordinates (3 free, 2 sliding, 0 held), their first index in
+        the reduced system, and the frame (rows: the coordinates' directions in space)."""
+        ndof = np.select([status == FREE, status == TANGENT, status == NORMAL], [3, 2, 1], 0).astype(np.int64)
+        dof = (np.cumsum(ndof) - ndof).astype(np.int64)
+        frame = np.zeros((self.N, 3, 3))
+        frame[:] = np.eye(3)
+        sl = np.flatnonzero(status == TANGENT)
+        if len(sl):
+            frame[sl] = self._tangent_frames[sl]
+        nl = np.flatnonzero(status == NORMAL)
+        if len(nl):
+            frame[nl, 0] = self._n0[nl]
+        return ndof, dof, frame
+
+    def _direction(self, grad, air_h, status, x):
+        """The Newton direction (N, 3): the projected Hessian's system over the moving coordinates."""
+        ndof, dof, frame = self._frames(status)
+        n_red = int(ndof.sum())
+        self.last_dofs = n_red
+        if n_red == 0:
+            return np.zeros_like(x)
+        h = self._h
+        diag = np.zeros((self.N, 3, 3))
+        diag[:] = np.eye(3)
+        diag *= (self.mass / (h * h) + self.drag / h)[:, None, None]
+        stiff = grads = None
+        if air_h is not None:
+            stiff, grads, rim_k = air_h
+            a = self._air
+            pts = np.flatnonzero(rim_k > 0)
+            if len(pts):
+                nn = a["n0"][pts]
+                diag[pts] += rim_k[pts, None, None] * nn[:, :, None] * nn[:, None, :]
+        fr = self._friction
+        if fr is not None and len(fr["pts"]):
+            pts = fr["pts"]
+            u = x[pts] - self._xn[pts]
+            nrm = fr["n"]
+            ut = u - (u * nrm).sum(axis=1)[:, None] * nrm
+            y = np.sqrt((ut * ut).sum(axis=1))
+            eps = fr["eps"]
+            f1 = _friction_f1(y, eps)
+            df1 = np.where(y < eps, 2.0 / eps - 2.0 * y / (eps * eps), 0.0)
+            uhat = ut / np.maximum(y, 1e-300)[:, None]
+            iso = np.where(y > 0, f1 / np.maximum(y, 1e-300), 2.0 / eps)  # f1(y) / y -> 2 / eps at y = 0
+            P = np.eye(3)[None] - nrm[:, :, None] * nrm[:, None, :]
+            along = np.where(y > 0, df1, 0.0)
+            H = fr["mu_lam"][:, None, None] * (iso[:, None, None] * P + (along - iso)[:, None, None]
+                                               * uhat[:, :, None] * uhat[:, None, :])
+            diag[pts] += H
+        H = kernels.block_values(len(self._indices), self._diag_slot, diag, self.si, self.sj, self._spring_slots,
+                                 self.blocks, self._bend_slot, self.bend[2], self._grip_slot, self.grip_val)
+        rowptr, cols, vals = kernels.reduced_csr(self._indptr, self._indices, H, dof, ndof, frame, n_red)
+        A = sp.csc_matrix((vals, cols, rowptr), shape=(n_red, n_red))  # symmetric: its CSR is its CSC
+        rhs = np.empty(n_red)
+        kernels.reduce(-grad, dof, ndof, frame, rhs)
+        # Each sealed pocket's Boyle term, rank one in reduced coordinates: s_k u_k u_k^T.
+        U, s_k = np.zeros((n_red, 0)), np.zeros(0)
+        if stiff is not None and stiff.any():
+            a = self._air
+            ks = np.flatnonzero(stiff > 0)
+            U = np.zeros((n_red, len(ks)))
+            g_full = np.zeros((self.N, 3))
+            col_k = np.empty(n_red)
+            for c_, k_ in enumerate(ks):
+                sel = a["pair_label"] == k_
+                g_full[:] = 0.0
+                np.add.at(g_full, a["pair_point"][sel], grads[sel])
+                kernels.reduce(g_full, dof, ndof, frame, col_k)
+                U[:, c_] = col_k
+            s_k = stiff[ks]
+        z = None
+        if self._factor is not None:
+            z = self._pcg(A, U, s_k, rhs, self._factor, ndof, frame)
+        if z is None:
+            z = self._factorise_and_solve(A, U, s_k, rhs, ndof, dof, frame)
+        out = np.empty_like(x)
+        kernels.expand(z, dof, ndof, frame, out)
+        return out
+
+    def _factorise_and_solve(self, A, U, s_k, rhs, ndof, dof, frame):
+        """Factor the reduced matrix (sparse LU with a symmetric fill-reducing order), solve with the
+        pockets' rank-one terms by Woodbury, and keep the factor for the next solves."""
+        self.factorisations += 1
+        lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        z = lu.solve(rhs)
+        Z = Cinv = None
+        if len(s_k):
+            # (A + U S U^T)^-1 b = A^-1 b - Z C^-1 U^T A^-1 b, Z = A^-1 U, C = S^-1 + U^T Z
+            Z = lu.solve(U)
+            Cinv = np.linalg.inv(np.diag(1.0 / s_k) + U.T @ Z)
+            z = z - Z @ (Cinv @ (U.T @ z))
+        self._factor = {"n": A.shape[0], "ndof": ndof.copy(), "dof": dof.copy(), "frame": frame.copy(), "lu": lu,
+                        "U": U, "Z": Z, "Cinv": Cinv}
+        return z
+
+    def _pcg(self, A, U, s_k, rhs, f, ndof, frame):
+        """Conjugate gradients on (A + U S U^T) z = rhs, preconditioned with an earlier factor of the same
+        coordinates (with its own rank-one terms); None if the coordinates differ or it does not reach
+        PCG_RTOL in PCG_MAX_ITERATIONS (the caller factors afresh)."""
+        lu, Z, Cinv, U0 = f["lu"], f["Z"], f["Cinv"], f["U"]
+        if f["n"] != A.shape[0] or not (np.array_equal(f["ndof"], ndof) and np.array_equal(f["frame"], frame)):
+            return None
+
+        def precond(r):
+            y = lu.solve(r)
+            if Z is not None:
+                y = y - Z @ (Cinv @ (U0.T @ y))
+            return y
+
+        def op(v):
+            out = A @ v
+            if len(s_k):
+                out = out + U @ (s_k * (U.T @ v))
+            return out
+
+        z = precond(rhs)
+        r = rhs - op(z)
+        norm_b = float(np.linalg.norm(rhs))
+        if norm_b == 0.0:
+            return z
+        y = precond(r)
+        pdir = y.copy()
+        ry = float(r @ y)
+        for it in range(PCG_MAX_ITERATIONS):
+            if float(np.linalg.norm(r)) <= PCG_RTOL * norm_b:
+                self.pcg_iterations += it
+                return z
+            q = op(pdir)
+            alpha = ry / float(pdir @ q)
+            z = z + alpha * pdir
+            r = r - alpha * q
+            y = precond(r)
+            ry, ry_old = float(r @ y), ry
+            pdir = y + (ry / ry_old) * pdir
+        if float(np.linalg.norm(r)) <= PCG_RTOL * norm_b:
+            self.pcg_iterations += PCG_MAX_ITERATIONS
+            return z
+        return None
+        out = np.empty_like(x)
+        kernels.expand(z, dof, ndof, frame, out)
+        return out
+
+    # -- the step ---------------------------------------------------------------------------------
+    def _project_free(self, x, status):
+        """Free points that the step carried into the object go onto its (linearised) surface."""
+        if not self.contact:
+            return np.zeros(self.N, bool)
+        g = self._d0 + ((x - self._xn) * self._n0).sum(axis=1)
+        hit = ((status == FREE) | (status == NORMAL)) & self._finite & (g < 0.0)
+        if hit.any():
+            x[hit] -= g[hit, None] * self._n0[hit]
+        return hit
+
+    def _bound_active(self, status, x, grad):
+        """The status for this iteration's direction: points on the object that the other forces press into
+        it do not move along its normal (projected Newton: Bertsekas 1982): a free one moves in its tangent
+        plane, one held tangentially does not move."""
+        if not self.contact:
+            return status
+        pressed = self._on_object(x) & ((grad * self._n0).sum(axis=1) > 0.0)
+        out = status.copy()
+        out[pressed & (status == FREE)] = TANGENT
+        out[pressed & (status == NORMAL)] = STUCK
+        return out
+
+    def _on_object(self, x):
+        """Which points lie on the object's (linearised) surface."""
+        g = self._d0 + ((x - self._xn) * self._n0).sum(axis=1)
+        return self._finite & (g <= 1e-12)
+
+    def _setup_friction(self, load_n, mu):
+        """Friction on the moving points with a normal load (lagged from the last step): mu F_n f0(|u_t|),
+        u_t the point's slip over the step, mu = mu_s where it stuck and mu_k where it slid."""
+        pts = np.flatnonzero(load_n > 0.0)
+        self._friction = {"pts": pts, "n": self._n0[pts], "eps": FRICTION_SLIP_M_S * self._h,
+                          "mu_lam": mu[pts] * load_n[pts]}
+
+    def _moving(self, on, held_next):
+        """Which points move in this step's system: every point off the object, and the contact points
+        within ``BAND_RINGS`` rings of one (or of a point that slid): the rim's band, where contact and
+        friction may change within a step. The contact points further in stay where they are; the step
+        checks their reactions at its end."""
+        move = ~on | ~held_next
+        A = self._adjacency
+        for _ in range(BAND_RINGS):
+            move = move | (A @ move.astype(np.float64) > 0)
+        return move & self.free
+
+    def _step(self, state, control, dt: float) -> None:
+        m = self.model
+        h = dt
+        self._h = h
+        N = self.N
+        targets = self.advance_pinches(state, control, h, state.t_s)
+        self._heights = np.asarray(state.pinch_height_m, float)
+        xn = state.x.copy()
+        vn = state.v.copy()
+        self._xn = xn
+        self._gravity = self.forces.gravity_m_s2  # with the control's body acceleration (Solver.step)
+        d, n = self.contact_geometry(state)
+        if not self.contact:
+            d, n = np.full(N, np.inf), np.tile([0.0, 0.0, 1.0], (N, 1))
+        self._finite = np.isfinite(d)
+        self._d0 = np.where(self._finite, d, 1e30)
+        self._n0 = np.ascontiguousarray(n, dtype=float)
+        # The air of the pockets as they stand (relabelled, leaked over the step and past the valve).
+        self._air = None
+        air = self.forces.air
+        self._P_o, self._p_e = m.atmospheric_pressure_pa, m.entry_pressure_pa
+        if air is not None:
+            air.update(state, xn, d, n, h)
+            M = len(state.pocket_air_pa_m3)
+            if M:
+                tris, tri_label, pair, pair_point, pair_label, _ = air.widened(1)
+                _, area, _ = air.measure_on(tris, tri_label, M, xn, self._d0, self._n0)
+                self._air = {"tris": tris, "tri_label": tri_label, "pair": pair, "pair_point": pair_point,
+                             "pair_label": pair_label, "M": M, "K": np.asarray(state.pocket_air_pa_m3, float).copy(),
+                             "sealed": np.asarray(state.pocket_sealed, bool).copy(),
+                             "floor": m.floor_film_m * area, "x0": xn, "d0": self._d0, "n0": self._n0}
+                # The valves open where the pockets stand at the rim's entry pressure (the update just
+                # let air in or out to it).
+                v_eff = np.maximum(np.maximum(state.pocket_volume_m3, self._air["floor"]), 1e-18)
+                q0 = self._air["K"] / v_eff - self._P_o
+                at = np.isfinite(self._p_e) & (np.abs(np.abs(q0) - self._p_e) <= 1e-9 * self._P_o)
+                self._valve = np.where(self._air["sealed"] & at, np.sign(q0), 0).astype(np.int64)
+        # Contact: the points on the object hold their place; in the rim's band those that stuck hold it
+        # tangentially but may lift, and those that slid slide on with kinetic friction under their last
+        # normal load.
+        on = self.free & self._finite & (self._d0 < m.touch_gap_m) if self.contact else np.zeros(N, bool)
+        moving = self._moving(on, self.stuck) if self.contact else self.free.copy()
+        status = np.where(moving, np.where(on & self.stuck, NORMAL, FREE), STUCK).astype(np.int8)
+        status[self.pinned] = PINNED
+        self._tangent_frames = self._make_frames(self._n0)
+        anchor = xn - np.where(on, self._d0, 0.0)[:, None] * self._n0  # on the surface
+        load = np.where(on & ~self.stuck, self.load, 0.0)
+        mu = np.full(N, m.friction_kinetic)
+        # The inertial prediction, held points where they are held, free points outside the object.
+        self._x_hat = xn + h * vn
+        self._x_hat[self.pinned] = targets
+        x = self._x_hat.copy()
+        held = (status == STUCK) | (status == NORMAL)
+        x[held] = np.where(on[held, None], anchor[held], xn[held])
+        self._project_free(x, status)
+        self._setup_friction(load, mu)
+        mu_s = m.friction_static
+        iterations = rounds = failures = 0
+        converged = False
+        while iterations < self.max_iterations:
+            E, grad, air_h = self._potential(x)
+            if converged:
+                # Newton has converged for these sets: a point held tangentially that lifted off, or whose
+                # tangential reaction passed its cone, is set free (to slide with its normal force as its
+                # load); a held point outside the band that would lift or slip joins it, with its
+                # neighbours. Until none changes.
+                rounds += 1
+                if not self._update_sets(status, grad, x, load, mu_s):
+                    break
+                self._setup_friction(load, mu)
+                E, grad, air_h = self._potential(x)
+                converged = False
+            p = self._direction(grad, air_h, self._bound_active(status, x, grad), x)
+            iterations += 1
+            slope = float((grad * p).sum())
+            if not slope < 0.0:
+                # No descent left: converged to round-off, or (a direction that climbs) a failure.
+                failures += int(slope > 1e-14 * max(1.0, abs(E)))
+                converged = True
+                continue
+            alpha, accepted = 1.0, False
+            for _ in range(MAX_HALVINGS):
+                trial = x + alpha * p
+                self._project_free(trial, status)
+                # Armijo along the projected path (Bertsekas 1982): the decrease the gradient predicts
+                # for the move the projection leaves.
+                phi = self._potential(trial, want_grad=False)
+                if phi <= E + ARMIJO * float((grad * (trial - x)).sum()):
+                    accepted = True
+                    break
+                alpha *= 0.5
+            if not accepted:
+                failures += 1
+                converged = True
+                continue
+            move = float(np.abs(trial - x).max())
+            if self.trace is not None:
+                self.trace.append((iterations, alpha, move, E, phi, self.last_dofs))
+            x = trial
+            converged = move < self.tol_m
+            lifted = (status == NORMAL) & ~self._on_object(x)
+            if lifted.any():  # a point held tangentially that lifted off is free at once
+                status[lifted] = FREE
+                converged = False
+            elif move < UPDATE_MOVE_M and not converged:
+                # Nearly converged: a held point past its cone slides now rather than after convergence.
+                E, grad, air_h = self._potential(x)
+                if self._update_sets(status, grad, x, load, mu_s):
+                    self._setup_friction(load, mu)
+        else:
+            failures += 1  # the iteration cap: the step did not converge
+        self.last_iterations = iterations
+        self.last_set_updates = rounds
+        state.solver_failures += failures
+        # The step's outcome: velocities, the reactions, which contact points stick next step.
+        E, grad, _ = self._potential(x)
+        v = (x - xn) / h
+        lam_now = (grad * self._n0).sum(axis=1)
+        on_now = self._on_object(x) & (status != PINNED)
+        vt = v - (v * self._n0).sum(axis=1)[:, None] * self._n0
+        speed_t = np.sqrt((vt * vt).sum(axis=1))
+        fixed = ((status == STUCK) | (status == NORMAL)) & on_now
+        # Friction's normal force (eq. 3.4): the reaction of a held point, the load a moving one felt.
+        fn_now = np.where(fixed, np.maximum(lam_now, 0.0) + self.clamp, 0.0)
+        ft_now = np.zeros(N)
+        if fixed.any():
+            ft = grad[fixed] - lam_now[fixed, None] * self._n0[fixed]
+            ft_now[fixed] = np.sqrt((ft * ft).sum(axis=1))
+        fr = self._friction
+        if len(fr["pts"]):
+            u = x[fr["pts"]] - xn[fr["pts"]]
+            ut = u - (u * fr["n"]).sum(axis=1)[:, None] * fr["n"]
+            y = np.sqrt((ut * ut).sum(axis=1))
+            ft_now[fr["pts"]] = fr["mu_lam"] * _friction_f1(y, fr["eps"])
+            fn_now[fr["pts"]] = load[fr["pts"]]
+        stuck_now = on_now & (speed_t < STICK_SPEED_M_S)
+        if stuck_now.any():
+            ratio = ft_now[stuck_now] / np.maximum(mu_s * fn_now[stuck_now], 1e-300)
+            state.friction_ratio_max = float(ratio.max())
+        self.stuck = stuck_now | ~on_now
+        self.load = np.where(on_now, np.maximum(lam_now, 0.0) + self.clamp, 0.0)
+        state.x[:] = x
+        state.v[:] = v
+        state.v[on_now] -= np.minimum((v[on_now] * self._n0[on_now]).sum(axis=1), 0.0)[:, None] * self._n0[on_now]
+        state.x[self.pinned] = targets
+        self.finish_positions(state)
+        if len(self.pinned):
+            self.store_pinch_forces(state, grad[self.pinned])
+
+    def _update_sets(self, status, grad, x, load, mu_s) -> bool:
+        """The rounds' updates (see :meth:`_step`); returns whether any point changed."""
+        lam_now = (grad * self._n0).sum(axis=1)
+        ft = grad - lam_now[:, None] * self._n0
+        over = np.sqrt((ft * ft).sum(axis=1)) > mu_s * (np.maximum(lam_now, 0.0) + self.clamp) * (1 + 1e-9)
+        normal = status == NORMAL
+        on = self._on_object(x)
+        lifted = normal & ~on
+        slip = normal & on & over
+        changed = False
+        if lifted.any() or slip.any():
+            status[lifted | slip] = FREE
+            load[slip] = np.maximum(lam_now[slip], 0.0) + self.clamp[slip]
+            changed = True
+        fixed = status == STUCK
+        bad = fixed & ((lam_now < 0.0) | over)
+        if bad.any():
+            grow = bad | (self._adjacency @ bad.astype(np.float64) > 0)
+            status[grow & fixed] = NORMAL
+            changed = True
+        return changed
+
+    @staticmethod
+    def _grid_adjacency(model) -> sp.csr_matrix:
+        e = np.asarray(model.edges)
+        N = model.n_points
+        return sp.csr_matrix((np.ones(2 * len(e)), (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))),
+                             shape=(N, N))
+
+    @staticmethod
+    def _make_frames(n: np.ndarray) -> np.ndarray:
+        """(N, 3, 3) rows t1, t2, n: an orthonormal frame with the normal last."""
+        a = np.where((np.abs(n[:, 0]) < 0.9)[:, None], np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+        t1 = np.cross(n, a)
+        t1 /= np.maximum(np.linalg.norm(t1, axis=1), 1e-300)[:, None]
+        t2 = np.cross(n, t1)
+        return np.stack([t1, t2, n], axis=1)
