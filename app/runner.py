@@ -47,7 +47,6 @@ RESOLUTIONS = (10, 12, 16, 20, 25, 30, 40, 50)
 # default resolution is chosen from it (realtime_resolution): re-measure it, and the default follows.
 MEASURED_COST_S_PER_S: dict[str, dict[int, float]] = {
     "xpbd": {10: 0.52, 12: 0.75, 16: 1.39, 20: 2.18, 25: 3.20, 30: 4.70, 40: 8.16, 50: 12.88},
-    "projective": {10: 21.8, 12: 21.6, 16: 22.9, 20: 24.7, 25: 36.3, 30: 53.2, 40: 68.9, 50: 149.0},
     "implicit": {10: 5.4, 12: 4.7, 16: 9.5, 20: 17.1},
     "symplectic": {10: 24.9, 12: 31.5, 16: 50.7, 20: 72.0},
 }

@@ -17,8 +17,8 @@ What the groups are is the pinch's ``pull.grip`` (:class:`wetcloth.model.Pinch`)
   it whole are kinematic.
 
 Linear in x with the constant stiffness sum_q k_q w_q w_q^T (rank one per
-group and axis): implicit Euler applies it matrix-free, projective dynamics puts
-it in its factored matrix, xpbd projects one compliant constraint per group, and
+group and axis): implicit Euler applies it matrix-free, the newton integrator
+assembles it in its matrix, xpbd projects one compliant constraint per group, and
 the explicit integrator counts it in its stable step. The groups' forces, summed
 per pinch, are part of the pull.
 """
