@@ -42,7 +42,7 @@ RIM_POINT = 6 * 12 + 8  # beside the patch's middle row
 
 
 def _rim_sweep(opening_m, gaps_m):
-    """A flat cloth on the table (resolution 12, the default scene's 5 kPa cap) with ``RIM_PATCH``
+    """A flat cloth on the table (resolution 12, the default scene's cap, the film's entry pressure) with ``RIM_PATCH``
     lifted 1 cm over a pocket held at the cap; ``RIM_POINT`` is raised through ``gaps_m`` in turn.
     Returns the model and, per gap, the total pressure force along the normal, the point's own
     force and its rim stiffness."""
@@ -61,58 +61,54 @@ def _rim_sweep(opening_m, gaps_m):
         update_touching(st.touching, d, m.touch_gap_m, m.lift_gap_m)
         st.pocket_air_pa_m3 = st.pocket_air_pa_m3 * 0.0  # no air: the cap lets in P_o - 5 kPa's worth
         air.update(st, x, d, n, 0.0)
-        assert st.pocket_pressure_pa == pytest.approx([P_O - 5000.0], rel=1e-12)
+        assert st.pocket_pressure_pa == pytest.approx([P_O - m.entry_pressure_pa], rel=1e-12)
         k = dict(zip(air.rim_points.tolist(), air.rim_k.tolist())).get(RIM_POINT, 0.0)
-        out.append((float(air.point_scale.sum()), float(air.point_scale[RIM_POINT]), k))
+        out.append((float(air.force[:, 2].sum()), float(air.force[RIM_POINT, 2]), k))
     return m, np.array(out)
 
 
 def test_rim_suction_grows_continuously_with_the_gap():
-    """The pocket's suction on its rim (forces/pressure.py, air.rim_opening_m): a rim triangle is loaded
-    in proportion as its highest corner rises from contact.lift_gap_m over the opening. Raising a
-    point beside a lifted patch in steps of delta = 10 um changes the total pressure force by at
-    most 8 delta / opening of one triangle's full load dP A_T (a grid point is a corner of at most 8
-    triangles), where the old law (opening 0) jumps by whole triangles' loads as the point lifts.
-    Past the opening the force is eq. 3.7's, dP times the projected area of every triangle with a
-    lifted corner (relative 1e-9); on the ramp the point's rim stiffness, which implicit Euler takes
-    into its matrix, is the derivative of its own force, -dF/dz (central difference, relative 1e-6)."""
-    gaps, step, opening = np.arange(0.0, 2.5e-3, 1e-5), 1e-5, 5e-4
+    """The pocket's suction on its rim (forces/pressure.py, air.rim_opening_m): a rim triangle's share of
+    its prism grows with its corners' rise through the opening by a smootherstep, so the force is
+    continuous and so is its derivative. Raising a point beside a lifted patch in steps of delta = 10 um
+    changes the total pressure force by at most the ramp's slope times delta: on each of the point's six
+    triangles dP A_T (2 s'/3 + gbar s'') delta, with s' <= 15/8 / opening and s'' <= (10 / sqrt 3) /
+    opening^2 the smootherstep's largest slope and curvature and gbar <= (lift gap + opening) / 3 the
+    triangle's mean gap on the ramp; and ten times less in steps ten times smaller. The law without the
+    ramp (opening 0) jumps by at least a whole triangle's load as the point lifts, whatever the step. Past the opening the
+    force is dP times the projected area of every triangle with a lifted corner (relative 1e-9); where
+    the ramp's curvature is positive (the first half of the opening) the point's rim stiffness, which
+    implicit Euler takes into its matrix, is the derivative of its own force, -dF/dz (central
+    difference, relative 1e-6)."""
+    step, opening = 1e-5, 5e-4
+    gaps = np.arange(0.0, 2.5e-3, step)
     m, smooth = _rim_sweep(opening, gaps)
-    dp, h = -5000.0, m.size_m / 11
+    dp, h = -m.entry_pressure_pa, m.size_m / 11
     tri_load = abs(dp) * h * h / 2
-    assert np.abs(np.diff(smooth[:, 0])).max() <= 8 * step / opening * tri_load * (1 + 1e-9)
+    slope = 6 * tri_load * (2 * 15 / 8 / opening / 3 + (m.lift_gap_m + opening) / 3 * 10 / math.sqrt(3) / opening**2)
+    assert np.abs(np.diff(smooth[:, 0])).max() <= slope * step
+    _, fine = _rim_sweep(opening, np.arange(6e-4, 7e-4, step / 10))  # where the ramp is steepest
+    assert np.abs(np.diff(fine[:, 0])).max() <= slope * step / 10
     _, switched = _rim_sweep(0.0, gaps)
     assert np.abs(np.diff(switched[:, 0])).max() >= tri_load * (1 - 1e-9)
     tris = np.asarray(m.triangles)
     loaded = np.isin(tris, RIM_PATCH + [RIM_POINT]).any(axis=1).sum()
     for run in (smooth, switched):
         assert run[-1, 0] == pytest.approx(dp * loaded * h * h / 2, rel=1e-9)
-    g0, eps = m.lift_gap_m + opening / 2, 1e-7
-    _, mid = _rim_sweep(opening, [g0 - eps, g0, g0 + eps])
-    assert mid[1, 2] > 0 and mid[1, 2] == pytest.approx(-(mid[2, 1] - mid[0, 1]) / (2 * eps), rel=1e-6)
+    eps = 1e-7
+    for g0 in (m.lift_gap_m + 0.2 * opening, m.lift_gap_m + 0.4 * opening):
+        _, mid = _rim_sweep(opening, [g0 - eps, g0, g0 + eps])
+        assert mid[1, 2] > 0 and mid[1, 2] == pytest.approx(-(mid[2, 1] - mid[0, 1]) / (2 * eps), rel=1e-6)
 
 
-_IN_PLANE_WORK = (
-    "the specification's pressure force is along the object's normal only (eq. 3.7 as dV/dz), while the "
-    "prism volume also changes with the triangles' projected areas as the cloth moves in the plane; the "
-    "force field then has a curl and does work the air does not. In the default scene at resolution 12, "
-    "symplectic Euler, 1.0 to 1.1 s, the air force does +15.1 mJ of work on the cloth where the sum of "
-    "(P - P_o) dV is -15.3 mJ, and the tent rings at about 290 Hz (points up to 2.5 m/s) through the hold. "
-    "With the in-plane part added (prototyped) the two agree within 1e-3 mJ, but the suction then draws the "
-    "rim inward and the default scene vents at resolution 12 (symplectic at 0.88 s, implicit by 1.5 s) and, with xpbd, "
-    "at the default resolution 30 (0.83 s): a change of the model of its own")
-
-
-@pytest.mark.parametrize("motion", ["normal", pytest.param("in_plane", marks=pytest.mark.xfail(
-    strict=True, reason=_IN_PLANE_WORK))])
+@pytest.mark.parametrize("motion", ["normal", "in_plane", "random"])
 def test_pressure_force_does_the_work_of_the_air(motion):
-    """Work of the air (isothermal ideal gas): moving the cloth by delta, the pressure force does the
-    work (P - P_o) dV that the pocket's air does on it, dV the change of the pocket's gap volume
-    (central difference; relative 1e-6 of |(P - P_o) dV|), so that the air's energy is a potential and
-    the force cannot feed a motion of the cloth. A cone-shaped tent 3 cm high and 10 cm in radius over a
-    pocket at the 5 kPa cap, resolution 12; delta moves the points more than 5 mm off the table (whose
-    triangles are fully loaded) 1 um in random directions: along the object's normal (eq. 3.7) or in
-    its plane."""
+    """Work of the air (isothermal ideal gas), its energy E = P_o V - K ln V a potential: moving the cloth
+    by delta, the pressure force does the work (P - P_o) dV that the pocket's air does on it, dV the
+    change of the pocket's gap volume (central difference; relative 1e-6), so the force cannot feed a
+    motion of the cloth. A cone-shaped tent 3 cm high and 10 cm in radius over a pocket at the 5 kPa
+    cap, resolution 12; delta moves the points off the table (by more than 0.1 mm, on and past the rim's
+    ramp) 0.1 um in random directions: along the object's normal, in its plane, or both."""
     from wetcloth.forces.contact import update_touching
 
     def cone(u, v):
@@ -120,27 +116,74 @@ def test_pressure_force_does_the_work_of_the_air(motion):
 
     sim = cloth_over_table(12, cone, "one_pinch")
     m, st, air = sim.model, sim.state, sim.solver.forces.air
-    x = st.x
+    x = st.x.copy()
+    r_uv = np.hypot(*(np.asarray(m.uv) - 0.5).T)
+    rim = (x[:, 2] <= 0) & (r_uv < 0.45)  # the flat cloth next to the cone's foot: put some of it on the ramp
+    x[:, 2] += np.where(rim, np.random.default_rng(5).uniform(0.0, 1.5e-3, len(x)), 0.0)
     d, n = m.collider.query(x)
     update_touching(st.touching, d, m.touch_gap_m, m.lift_gap_m)
-    st.pocket_air_pa_m3 = st.pocket_air_pa_m3 * 0.0  # the cap lets in P_o - 5 kPa's worth
+    st.pocket_air_pa_m3 = st.pocket_air_pa_m3 * 0.0  # the cap lets in P_o - p_entry's worth
     air.update(st, x, d, n, 0.0)
     assert len(st.pocket_sealed) == 1 and st.pocket_sealed[0]
     dp = float(st.pocket_pressure_pa[0]) - P_O
-    force = air.point_scale[:, None] * n
-    moved = d > 5e-3
-    delta = np.random.default_rng(6).normal(size=x.shape) * 1e-6 * moved[:, None]
+    force = air.force.copy()
+    moved = d > 1e-4
+    delta = np.random.default_rng(6).normal(size=x.shape) * 1e-7 * moved[:, None]
     normal = (delta * n).sum(axis=1)[:, None] * n
-    delta = normal if motion == "normal" else delta - normal
+    delta = {"normal": normal, "in_plane": delta - normal, "random": delta}[motion]
 
     def volume(y):
-        trial = st.copy()
-        air.update(trial, y, *m.collider.query(y), 0.0)
-        return float(trial.pocket_volume_m3[0])
+        return float(air.evaluate(st, y, *m.collider.query(y))[1][0])
 
     air_work = dp * (volume(x + delta) - volume(x - delta)) / 2.0
-    assert abs(air_work) > 1e-12  # the motion changes the volume
+    assert abs(air_work) > 1e-14  # the motion changes the volume
     assert float((force * delta).sum()) == pytest.approx(air_work, rel=1e-6)
+
+
+def test_the_air_force_does_no_work_round_a_closed_loop():
+    """A conservative force does no net work round a closed path: carrying the cone tent's points round
+    a loop of 40 straight pieces (in the plane and out of it, 0.5 mm across) at fixed air K, the pressure
+    force's work (trapezoidal on each piece, 16 sub-pieces) sums to zero within 1e-6 of the work of one
+    way round; the object-normal reading (air.pressure_force = "object_normal") does not."""
+    from wetcloth.forces.contact import update_touching
+
+    def cone(u, v):
+        return np.maximum(0.03 * (1.0 - 0.3 * np.hypot(u - 0.5, v - 0.5) / 0.1), 0.0)
+
+    out = {}
+    for reading in ("gradient", "object_normal"):
+        sim = cloth_over_table(12, cone, "one_pinch")
+        m, st = sim.model, sim.state
+        sim_r = make_sim("one_pinch", cloth__resolution=12, air__pressure_force=reading)
+        air = sim_r.solver.forces.air
+        x = st.x.copy()
+        d, n = m.collider.query(x)
+        update_touching(st.touching, d, m.touch_gap_m, m.lift_gap_m)
+        st.pocket_air_pa_m3 = st.pocket_air_pa_m3 * 0.0
+        air.update(st, x, d, n, 0.0)
+        st.pocket_air_pa_m3 = st.pocket_pressure_pa * st.pocket_volume_m3 * 0.999  # just inside Boyle's law
+        moved = (d > 5e-3)[:, None]
+        rng = np.random.default_rng(3)
+        a, b = rng.normal(size=x.shape) * moved, rng.normal(size=x.shape) * moved
+        a *= 5e-4 / np.abs(a).max()
+        b *= 5e-4 / np.abs(b).max()
+        angles = np.linspace(0.0, 2 * np.pi, 41)
+        path = [x + np.cos(t) * a + np.sin(t) * b - a for t in angles]
+        loop = half = 0.0
+        for k in range(40):
+            piece = 0.0
+            for j in range(16):
+                y0 = path[k] + (path[k + 1] - path[k]) * j / 16
+                y1 = path[k] + (path[k + 1] - path[k]) * (j + 1) / 16
+                f0, f1 = (air.evaluate(st, y, *m.collider.query(y))[0] for y in (y0, y1))
+                piece += 0.5 * float(((f0 + f1) * (y1 - y0)).sum())
+            loop += piece
+            half += abs(piece)
+        out[reading] = (loop, half)
+    loop, scale = out["gradient"]
+    assert abs(loop) <= 1e-6 * scale
+    loop, scale = out["object_normal"]
+    assert abs(loop) > 1e-4 * scale
 
 
 def _piston(v0_cm3, integrator, lift_m=0.005, **extra):
@@ -151,7 +194,8 @@ def _piston(v0_cm3, integrator, lift_m=0.005, **extra):
     sim = make_sim(None, cloth__resolution=n, cloth__wetness=1.0, cloth__stretch_stiffness_n_m=1e-3,
                    cloth__shear_stiffness_n_m=0.0, cloth__bending_rigidity_nm=0.0, air__initial_volume_cm3=v0_cm3,
                    pull__points=[[0.5, 0.5]], pull__shape="square", pull__radius_m=size / 2 - h / 2, pull__grip="plate",
-                   pull__hold_edge=True, pull__speed_m_s=0.05, solver__integrator=integrator, **extra)
+                   pull__hold_edge=True, pull__speed_m_s=0.05, solver__integrator=integrator,
+                   air__entry_pressure_pa=math.inf, air__dome_margin_m=h, air__rim_opening_m=0.0, **extra)
     pinch = sim.model.pinches[0]
     assert len(pinch.indices) == (n - 2) ** 2
     sim.control.pull_height_m = pinch.start_height_m + lift_m
@@ -226,18 +270,22 @@ def test_thesis_claims_at_five_cm_centre_pull():
 
 
 def test_entry_pressure_caps_suction_and_lowers_the_pull():
-    """Capillary entry pressure: with p_entry = 5 kPa, P_o - P stays at or below 5 kPa (relative
-    1e-9) at every step, and the pull force is below the sealed model's."""
+    """Capillary entry pressure: with the film's p_entry = 2 W / h_c (5.76 kPa for a soaked cloth and
+    a 50 um film), P_o - P stays at or below it (relative 1e-9) at every step, and the pull force is
+    below the sealed model's."""
     sealed = _centre_pull(solver__integrator="implicit")
     sim = make_sim("real_one_pinch_0cm3", cloth__resolution=20, pull__speed_m_s=0.1, solver__integrator="implicit")
+    wet = sim.model.scene["wet"]
+    p_entry = 2.0 * 1.0 * wet["surface_tension_n_m"] * 2.0 / wet["capillary_range_m"]  # 2 W / h_c, theta = 0
+    assert sim.model.entry_pressure_pa == pytest.approx(p_entry, rel=1e-12)
     suction = []
     for _ in range(650):
         sim.step()
         suction.append(P_O - observables.pocket_pressure_pa(sim.model, sim.state))
-        assert suction[-1] <= 5000.0 * (1 + 1e-9)
+        assert suction[-1] <= p_entry * (1 + 1e-9)
     capped = sim.summary()
     assert capped["sealed_pockets"] >= 1
-    assert max(suction) == pytest.approx(5000.0, rel=1e-6)  # the cap was reached: air broke in
+    assert max(suction) == pytest.approx(p_entry, rel=1e-6)  # the cap was reached: air broke in
     assert capped["pull_force_n"] < 0.5 * sealed["pull_force_n"]
 
 
@@ -322,14 +370,24 @@ def _box_corner(resolution, wetness, air_cm3, height_m, integrator, speed_m_s, s
     assert_corner_bounded(sim.summary(), height_m)
 
 
-@pytest.mark.parametrize("v0_cm3", [1.0, 400.0])
+@pytest.mark.parametrize("v0_cm3", [20.0, 400.0])
 def test_initial_dome_holds_exactly_the_trapped_air(v0_cm3):
-    """air.initial_volume_cm3 = V0 starts one sealed pocket of gap volume V0 at P_o (K = P_o V0),
-    even when V0 is so small that the dome's points near the rim are within the contact gap."""
-    sim = make_sim("thesis_one_pinch_400cm3", cloth__resolution=10, air__initial_volume_cm3=v0_cm3)
+    """air.initial_volume_cm3 = V0 traps K = P_o V0 (relative 1e-9) in one sealed pocket under a dome
+    inside a flat sealing margin, settled before t = 0 (wetcloth.start): its volume is V0 to within
+    0.1% (the air pressed by the cloth's weight, P - P_o under 0.2 kPa), and the settled cloth is at
+    rest: a step moves no point further than the newton integrator's tolerance. (20 cm^3 is a dome
+    about 1.4 mm high over the 30 cm cloth, just above the rim's film and its ramp: air spread thinner
+    than the film's 0.5 mm is the film's water in this model.)"""
+    rel_volume = 1e-3
+    sim = make_sim("thesis_one_pinch_400cm3", cloth__resolution=10, air__initial_volume_cm3=v0_cm3, pull__delay_s=1.0,
+                   solver__integrator="newton")
     assert sim.state.pocket_sealed.sum() == 1
-    assert observables.gap_volume_m3(sim.model, sim.state) == pytest.approx(v0_cm3 * 1e-6, rel=1e-6)
-    assert observables.air_amount_pa_m3(sim.model, sim.state) == pytest.approx(P_O * v0_cm3 * 1e-6, rel=1e-6)
+    assert observables.air_amount_pa_m3(sim.model, sim.state) == pytest.approx(P_O * v0_cm3 * 1e-6, rel=1e-9)
+    assert observables.gap_volume_m3(sim.model, sim.state) == pytest.approx(v0_cm3 * 1e-6, rel=rel_volume)
+    assert abs(observables.pocket_pressure_pa(sim.model, sim.state) - P_O) < 200.0
+    x0 = sim.state.x.copy()
+    sim.step()
+    assert float(np.abs(sim.state.x - x0).max()) <= sim.model.scene["solver"]["newton_tolerance_m"]
 
 
 def test_rank_one_term_is_the_boyle_stiffness_of_each_pocket():
@@ -405,10 +463,19 @@ def test_compiled_pockets_are_the_scipy_pockets(monkeypatch):
         d = rng.random(air.N) * 2e-3
         dp = rng.normal(0.0, 3000.0, M)
         area_t = rng.random(len(air.pocket_tris)) * 1e-4
+        xr = rng.normal(size=(air.N, 3)) * 0.1
+        nr = rng.normal(size=(air.N, 3))
+        nr /= np.linalg.norm(nr, axis=1)[:, None]
+        area_t[rng.random(len(area_t)) < 0.1] = 0.0  # folded triangles
         for opening in (5e-4, 0.0):
-            args = (air.pocket_tris, air.pocket_tri_label, air.grad_pair, len(air.grad_point), d, dp, area_t,
-                    5e-4, opening, air.N)
-            assert all(np.array_equal(a, b) for a, b in zip(P.loads(*args), air._loads(*args))), trial
+            for exact in (True, False):
+                args = (xr, air.pocket_tris, air.pocket_tri_label, air.grad_pair, len(air.grad_point), d, nr, dp, area_t,
+                        5e-4, opening, exact, air.N)
+                assert all(np.array_equal(a, b) for a, b in zip(P.loads(*args), air._loads(*args))), trial
+            args = (xr, air.pocket_tris, d, nr, 5e-4, opening, opening > 0)
+            from wetcloth.forces.pressure import prism_terms
+            assert all(np.array_equal(a, b) for a, b in zip(P.prism_terms(*args), prism_terms(
+                xr, air.pocket_tris, np.maximum(d, 0.0), nr, 5e-4, opening, opening > 0))), trial
     assert min(branches.values()) > 0, branches  # the random inputs reached every branch
 
     def run(compiled, integrator, scene, seconds, **overrides):
@@ -425,7 +492,7 @@ def test_compiled_pockets_are_the_scipy_pockets(monkeypatch):
     fast_two_pinch = dict(cloth__resolution=14, pull__speed_m_s=0.2, pull__height_m=0.12,
                           pull__points=[[0.25, 0.5], [0.75, 0.5]])
     for integrator, scene, seconds, overrides in (
-            ("xpbd", "real_two_pinch_0cm3", 0.25, fast_two_pinch),
+            ("xpbd", "real_two_pinch_0cm3", 0.25, dict(fast_two_pinch, pull__speed_m_s=0.05)),
             ("implicit", "real_two_pinch_0cm3", 0.25, fast_two_pinch),
             ("implicit", "one_pinch", 0.3, dict(cloth__resolution=12, air__leak_conductance=1e-9))):
         (counts, x, ledger), (_, x_ref, ledger_ref) = (run(c, integrator, scene, seconds, **overrides)

@@ -1,0 +1,149 @@
+"""The energy-consistent model: the air's force is the gradient of its energy, friction stays in its
+Coulomb cone, the trapped air starts settled and is kept, for every integrator.
+
+Each test names the law and its tolerance; the numbers come from first principles (the patch's
+weight, the film's clamp and adhesion, the friction coefficients), not from earlier runs.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from wetcloth import observables
+
+from conftest import ALL_INTEGRATORS, make_sim
+
+P_O = 101325.0
+G = 9.8
+
+
+# -- Coulomb friction ----------------------------------------------------------------------------------
+
+def _patch(resolution, integrator, dt_fraction):
+    """A soaked 5 cm patch flat on the table, no pinch, under a film 1 cm thick (its clamp a few tens of
+    pascals, so a push of some tens of m/s^2 moves it)."""
+    from wetcloth.scene import DEFAULT_DT_S
+
+    return make_sim(None, cloth__size_m=0.05, cloth__resolution=resolution, cloth__wetness=1.0,
+                    wet__capillary_range_m=0.01, pull__points=[], solver__integrator=integrator,
+                    solver__dt_s=DEFAULT_DT_S[integrator] * dt_fraction)
+
+
+def _normal_acceleration(model) -> float:
+    """What presses each point of the patch on the table, per unit of its mass (m/s^2), and so friction's
+    normal force per mass: gravity, the film's cohesive traction t_0 at contact and its clamp (eq. 3.4);
+    uniform over the patch (each point's mass, traction and clamp all go as its area)."""
+    rho = float(model.mass_kg.sum() / model.area_m2.sum())
+    return G + (model.adhesion_pa + model.film_clamp_pa) / rho
+
+
+@pytest.mark.parametrize("integrator", ALL_INTEGRATORS)
+def test_a_pushed_wet_patch_sticks_until_mu_s_and_slides_with_mu_k(integrator):
+    """Coulomb's law (eq. 3.5) with the normal force of eq. 3.4: a wet patch pushed sideways by a
+    uniform acceleration a ramped from 0.9 to 1.15 of a* = mu_s a_n (a_n friction's normal force per
+    mass: gravity, the film's traction and clamp) stays put (no point moves 0.05 mm) while a < 0.98 a*,
+    has moved once a > 1.02 a*, and then slides at a - mu_k a_n: its mean speed at the end is the
+    integral of that from the onset within 5% of a_n times the sliding time. At the integrator's
+    default step, half and a quarter, and resolutions 4, 6 and 8."""
+    for resolution in (4, 6, 8):
+        for fraction in (1.0, 0.5, 0.25):
+            sim = _patch(resolution, integrator, fraction)
+            m = sim.model
+            a_n = _normal_acceleration(m)
+            a_star = m.friction_static * a_n
+            ramp_s = 0.3
+            x0 = sim.state.x.copy()
+            onset = None
+            while sim.state.t_s < ramp_s + 0.1 - 1e-9:
+                t = sim.state.t_s
+                a = a_star * (0.9 + 0.25 * min(t / ramp_s, 1.0))
+                sim.control.body_acceleration_m_s2 = np.array([a, 0.0, 0.0])
+                sim.step()
+                moved = float(np.abs(sim.state.x[:, 0] - x0[:, 0]).max())
+                if onset is None and moved > 5e-5:
+                    onset = t
+                if a < 0.98 * a_star:
+                    assert moved <= 5e-5, (resolution, fraction, t, a / a_star, moved)
+            assert onset is not None and 0.9 + 0.25 * onset / ramp_s <= 1.02, (resolution, fraction, onset)
+            # Sliding: dv/dt = a(t) - mu_k a_n from the onset.
+            dt = m.dt_s
+            ts = np.arange(onset, sim.state.t_s, dt / 20)
+            a_t = a_star * (0.9 + 0.25 * np.minimum(ts / ramp_s, 1.0))
+            expected = float(np.trapezoid(a_t - m.friction_kinetic * a_n, ts))
+            speed = float(sim.state.v[:, 0].mean())
+            slide_s = sim.state.t_s - onset
+            assert speed == pytest.approx(expected, abs=0.05 * a_n * slide_s), (resolution, fraction, speed, expected)
+
+
+@pytest.mark.parametrize("integrator", ALL_INTEGRATORS)
+def test_no_stuck_point_exceeds_its_friction_cone_in_the_default_scenes_hold(integrator):
+    """Coulomb's bound holds for the force, inside the solve (eq. 3.5): during the default scene's pull
+    and hold (resolution 16, 1.3 s) no point that stuck felt a tangential friction force above 1.01
+    mu_s times its normal force (eq. 3.4: the reaction with the suction's load, plus the film's clamp),
+    as each integrator's step reports it (``friction_ratio_max``)."""
+    sim = make_sim("one_pinch", cloth__resolution=16, solver__integrator=integrator)
+    worst = 0.0
+    while sim.state.t_s < 1.3 - 1e-9:
+        sim.step()
+        worst = max(worst, sim.state.friction_ratio_max)
+    assert sim.finite
+    assert 0.0 < worst <= 1.01
+
+
+# -- the air's energy ------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("resolution", [12, 20])
+@pytest.mark.parametrize("integrator", ["symplectic", "newton"])
+def test_energy_audit_of_a_held_tent(resolution, integrator):
+    """Energy audit: over a held tent (the default scene, the pinch at its height from 1.0 s, audited
+    from 1.05 to 1.35 s), the pressure force's work on the cloth equals the air's, the fall of its
+    energy P_o V - K ln V at fixed K, within 2% of the air's work over the pull before it (a held
+    tent's air does little work: the comparison is against the scale of the pull's), and no point in
+    contact with the object (the rim) moves faster than 0.2 m/s."""
+    sim = make_sim("one_pinch", cloth__resolution=resolution, solver__integrator=integrator)
+    sim.advance(1.05, record=False)
+    scale = abs(sim.state.air_work_j)
+    force0, air0 = sim.state.pressure_force_work_j, sim.state.air_work_j
+    assert abs(force0 - air0) <= 0.02 * scale  # and over the pull itself
+    fastest_rim = 0.0
+    while sim.state.t_s < 1.35 - 1e-9:
+        sim.step()
+        st = sim.state
+        rim = st.touching & ~np.asarray(sim.model.pinned)
+        speed = np.sqrt((st.v * st.v).sum(axis=1))
+        fastest_rim = max(fastest_rim, float(speed[rim].max()))
+    st = sim.state
+    assert st.pocket_sealed.sum() >= 1
+    assert abs((st.pressure_force_work_j - force0) - (st.air_work_j - air0)) <= 0.02 * scale
+    assert fastest_rim < 0.2
+
+
+# -- the trapped air from the start ----------------------------------------------------------------------
+
+@pytest.mark.parametrize("integrator", ALL_INTEGRATORS)
+@pytest.mark.parametrize("scene", ["thesis_one_pinch_0cm3", "thesis_one_pinch_400cm3"])
+def test_the_trapped_air_is_kept_from_the_start(scene, integrator):
+    """Air is not lost at the start: the 0 and 400 cm^3 scenes (sealed, resolution 20) keep their air
+    over the first 0.25 s of the pull, K within 0.1% of K(0) (0 cm^3: K stays under 0.1% of P_o times
+    the tent's volume), at the integrator's default step, half and a quarter, with no air vented."""
+    from wetcloth.scene import DEFAULT_DT_S
+
+    for fraction in (1.0, 0.5, 0.25):
+        sim = make_sim(scene, cloth__resolution=20, solver__integrator=integrator,
+                       solver__dt_s=DEFAULT_DT_S[integrator] * fraction)
+        K0 = observables.air_amount_pa_m3(sim.model, sim.state)
+        sim.advance(0.25, record=False)
+        K = observables.air_amount_pa_m3(sim.model, sim.state)
+        assert sim.state.air_vented_pa_m3 == 0.0, (fraction, sim.state.air_vented_pa_m3)
+        if K0 > 0:
+            assert K == pytest.approx(K0, rel=1e-3), fraction
+        else:
+            assert K <= 1e-3 * P_O * observables.gap_volume_m3(sim.model, sim.state), fraction
+
+
+def test_every_registered_integrator_is_tested_here():
+    """The tests above run every integrator wetcloth has (wetcloth.solvers.SOLVERS)."""
+    from wetcloth.solvers import SOLVERS
+
+    assert sorted(ALL_INTEGRATORS) == sorted(SOLVERS)
