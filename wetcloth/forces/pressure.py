@@ -143,6 +143,7 @@ class AirPockets:
         self.P_o = model.atmospheric_pressure_pa
         self._cached_lifted = None
         self._comp = None
+        self._last_floor = None
         self.seal_rings = int(model.seal_rings)
         self.compiled = kernels.AVAILABLE  # the update's kernels in numba (False: their NumPy / SciPy twins)
         # The force as the exact gradient of the gap volume (the default), or the older reading along
@@ -318,7 +319,17 @@ class AirPockets:
         return lifted
 
     def update(self, state, x: np.ndarray, d: np.ndarray, n: np.ndarray, dt_s: float) -> None:
-        """Relabel pockets, carry their air over from the last step, and set pressures and forces."""
+        """Relabel pockets, carry their air over from the last step, and set pressures and forces.
+
+        First the energy ledger: the work the air did since the last update, the fall of its energy
+        E(V) at the air K it held, its pockets as they were (``state.air_work_j``)."""
+        M_old = len(state.pocket_air_pa_m3)
+        if M_old and self._comp is not None and self._comp[1] == M_old and self._last_floor is not None:
+            vol_now, _, _ = self._measure(x, d, n, M_old)
+            sealed = np.asarray(state.pocket_sealed, bool)
+            K = state.pocket_air_pa_m3
+            state.air_work_j += (self.energy_j(K, state.pocket_volume_m3, self._last_floor, sealed)
+                                 - self.energy_j(K, vol_now, self._last_floor, sealed))
         label, M = self._labels(self._lifted(state))
         vol, area, area_t = self._measure(x, d, n, M)
         old_label, old_K = state.pocket_label, state.pocket_air_pa_m3
@@ -366,6 +377,7 @@ class AirPockets:
         state.air_entered_pa_m3 += float((K - K_carried)[sealed].sum())
         state.pocket_label, state.pocket_air_pa_m3, state.pocket_sealed = label, K, sealed
         state.pocket_volume_m3, state.pocket_pressure_pa = vol, P
+        self._last_floor = m.floor_film_m * area  # the floors the ledger's next segment holds
         # The force (P - P_o) dV/dx per point, the volume gradient dV_k/dx_i of each (point, pocket)
         # pair (for the implicit solvers' rank-one terms and the explicit step's stiffness bound), and
         # the rim ramp's normal stiffness per point (_loads).

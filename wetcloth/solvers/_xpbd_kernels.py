@@ -242,7 +242,7 @@ if AVAILABLE:
                  gp, g_owner, g_w, g_k, g_pinch, g_base, g_start, g_dir,
                  pt, lab, grad, V_ref, x_ref, K_air, boyle, q_now, cs, P_o, p_entry,
                  cand, c_d, c_n, c_x0, clamp, mu_s, mu_k,
-                 f_air, fc, reaction, counters, friction_ratio):
+                 f_air, fc, reaction, counters, friction_ratio, air_work):
         """Substeps k_start, k_start + 1, ... of SmallStepsXPBD._step (the NumPy path there is the
         reference; the same operations in the same order), until the pockets need an update: at the
         start of a substep k > k_start where a point touched or lifted (the flags are updated).
@@ -345,6 +345,10 @@ if AVAILABLE:
                 gather_pockets(f_air, pt, lab, grad, Vc)
             hits = contact_friction(x, x_prev, v, cand, c_d, c_n, c_x0, mass, clamp, mu_s, mu_k, h, f_air, M > 0,
                                     friction_ratio)
+            if M > 0:  # the work of the pressure force the passes applied over this substep's motion
+                for p in range(N):
+                    air_work[0] += (f_air[p, 0] * (x[p, 0] - x_prev[p, 0]) + f_air[p, 1] * (x[p, 1] - x_prev[p, 1])
+                                    + f_air[p, 2] * (x[p, 2] - x_prev[p, 2]))
             if hits > counters[0]:
                 counters[0] = hits
             for e in range(pin.shape[0]):

@@ -46,27 +46,23 @@ class Solver:
         state_out.friction_ratio_max = 0.0
         self.forces.gravity_m_s2 = np.asarray(self.model.gravity_m_s2, float) + np.asarray(
             getattr(control, "body_acceleration_m_s2", np.zeros(3)), float)
-        start = None
-        if self.forces.air is not None:
-            start = (state_out.x.copy(), *self.query(state_out.x))
+        self.applied_air_work_j = 0.0  # the step's integrator adds the work of the pressure force it applies
         self._step(state_out, control, dt)
         state_out.t_s += dt
         state_out.steps += 1
-        self._observe(state_out, start)
+        self._observe(state_out)
 
-    def _observe(self, state, start=None) -> None:
+    def _observe(self, state) -> None:
         """Bring the contact flags and the pockets' volume and pressure up to the final positions.
 
         The air carried over is unchanged (no time passes), so a state's observables
-        all describe the same instant: P V = K holds for the positions it reports.
-        Before relabelling, the energy ledger adds the step's work (``start``: the positions,
-        gaps and normals at its start).
+        all describe the same instant: P V = K holds for the positions it reports; and the
+        energy ledger adds the step's work.
         """
         if self.contact:
             d, n = self.contact_geometry(state)
             if self.forces.air is not None:
-                if start is not None:
-                    self._ledger(state, *start, d, n)
+                self._ledger(state)
                 self.forces.air.update(state, state.x, d, n, 0.0)
         if self.forces.grip is not None:
             # The grip's pull at the final positions adds to the rigidly held points' reaction.
@@ -75,37 +71,13 @@ class Solver:
     def _step(self, state, control, dt_s: float) -> None:
         raise NotImplementedError
 
-    def _ledger(self, state, x0, d0, n0, d1, n1) -> None:
-        """Add the step's work to the energy ledger, both sides with the pockets as they are now and
-        their air held: the air's, the fall of its energy E(V0) - E(V1) (exact at fixed air), and the
-        pressure force's along the straight path from x0 to x1, by the trapezoidal rule on halves of it
-        until halving changes the sum by less than 0.1% (at most 64 pieces)."""
-        air = self.forces.air
-        f0, V0, _, floor = air.evaluate(state, x0, d0, n0)
-        f1, V1, _, _ = air.evaluate(state, state.x, d1, n1, floor)
-        sealed = np.asarray(state.pocket_sealed, bool)
-        K = state.pocket_air_pa_m3
-        state.air_work_j += air.energy_j(K, V0, floor, sealed) - air.energy_j(K, V1, floor, sealed)
-        dx = state.x - x0
-
-        def force(s):
-            x = x0 + s * dx
-            if s in (0.0, 1.0):
-                return f0 if s == 0.0 else f1
-            return air.evaluate(state, x, *self.model.collider.query(x), floor)[0]
-
-        def work(a, b, fa, fb, depth):
-            whole = 0.5 * float(((fa + fb) * dx).sum()) * (b - a)
-            if depth >= 6 or not whole:
-                return whole
-            m = 0.5 * (a + b)
-            fm = force(m)
-            halves = 0.25 * float(((fa + 2.0 * fm + fb) * dx).sum()) * (b - a)
-            if abs(halves - whole) <= 1e-3 * abs(halves) + 1e-9:
-                return halves
-            return work(a, m, fa, fm, depth + 1) + work(m, b, fm, fb, depth + 1)
-
-        state.pressure_force_work_j += work(0.0, 1.0, f0, f1, 0)
+    def _ledger(self, state) -> None:
+        """Add the step's work of the pressure force the integrator applied (``self.applied_air_work_j``,
+        which each integrator adds up as it moves the cloth) to the energy ledger. The air's side, the fall
+        of its energy at the air it held, AirPockets.update adds at each relabelling; a force that is the
+        gradient of the air's energy does the air's work, up to the integrator's own error of order its
+        step."""
+        state.pressure_force_work_j += self.applied_air_work_j
 
     # -- shared pieces -----------------------------------------------------------
     def advance_pinches(self, state, control, dt_s: float, t_s: float) -> np.ndarray:

@@ -26,6 +26,7 @@ class SymplecticEuler(Solver):
     def __init__(self, model):
         super().__init__(model)
         self.last_substeps = 0
+        self._last_air = None  # the last substep's pressure force and positions (the ledger's trapezoid)
 
     def substeps(self, dt_s: float) -> int:
         """Stable substeps for a step of ``dt_s``; refuses to run past the cap unstably."""
@@ -63,6 +64,13 @@ class SymplecticEuler(Solver):
             self._ratio = max(self._ratio, resolve_contact(v, d, n, self.free, h, m.friction_static,
                                                            m.friction_kinetic,
                                                            self.forces.film_clamp_n * (h / np.asarray(m.mass_kg))))
+        if self.forces.air is not None:
+            # The pressure force applied at this substep's start: its work along the path, by the
+            # trapezoidal rule between consecutive substeps' forces.
+            if self._last_air is not None and self._last_air[1].shape == x.shape:
+                f0, x0 = self._last_air
+                self.applied_air_work_j += 0.5 * float(((f0 + self.forces.air.force) * (x - x0)).sum())
+            self._last_air = (self.forces.air.force.copy(), x.copy())
         x += h * v
         x[pin] = targets
         self.finish_positions(state)

@@ -322,6 +322,8 @@ class SmallStepsXPBD(Solver):
                 f_air = self._gather_pockets(pt, lab, g, lam_p / (h * h), N)
             # Contact, friction, velocities.
             hits = self._contact(x, x_prev, v, cand, c_d, c_n, c_x0, clamp, h, f_air)
+            if f_air is not None:  # the work of the pressure force the passes applied over this substep
+                self.applied_air_work_j += float((f_air * (x - x_prev)).sum())
             self.last_contacts = max(self.last_contacts, hits)
             if len(pin):
                 v[pin] = (targets - x_prev[pin]) / h
@@ -352,6 +354,7 @@ class SmallStepsXPBD(Solver):
         reaction = np.zeros((len(pin), 3))
         counters = np.zeros(1, np.int64)
         ratio = np.zeros(1)
+        air_work = np.zeros(1)
         heights = np.asarray(state.pinch_height_m, float).copy()
         si, sj, rest, k_s, c_s = self.sweep
         st = self.st if self.bending else np.zeros((0, 3), np.int64)
@@ -386,12 +389,13 @@ class SmallStepsXPBD(Solver):
                 si, sj, rest, k_s, c_s, self.ratio, self.lam_flat, self.bending, st, st_w, kb, lam_bend,
                 self.iterations, gp, g_owner, g_w, g_k, g_pinch, g_base, g_start, g_dir, *pockets, P_o, m.entry_pressure_pa,
                 cand, c_d, c_n, c_x0, c["clamp"], m.friction_static, m.friction_kinetic,
-                f_air, fc, reaction, counters, ratio)
+                f_air, fc, reaction, counters, ratio, air_work)
             self._air_age += h * (k_next - k - 1)  # the substeps started inside the loop
             k = k_next
         state.pinch_height_m = heights
         self.last_contacts = int(counters[0])
         state.friction_ratio_max = float(ratio[0])
+        self.applied_air_work_j += float(air_work[0])
         self.last_iterations = n_sub * self.iterations
         self.finish_positions(state)
         if len(pin):
