@@ -152,44 +152,59 @@ class ImplicitEuler(Solver):
             moving = speed > STICK_SPEED_M_S
             slide_dir[moving] = -vt[moving] / speed[moving, None]
         fn = np.zeros(m.n_points)
+        restuck = np.zeros(m.n_points, bool)
+        released = np.zeros(m.n_points, bool)
+        frictionless = np.zeros(m.n_points, bool)  # released in this step and back on the object
         self.last_iterations = 0
         self.last_passes = 0
-        for attempt in range(MAX_PASSES):
+        for attempt in range(MAX_PASSES + 1):
             ctype[self.free] = FREE
             ctype[cand & ~stick] = NORMAL
             ctype[cand & stick] = FULL
             self._contact_targets(z, v, n, v_land, cand)
             full = cand & stick
             z[full] = v_land[full, None] * n[full] - v[full]
-            b_eff = b + dt_s * np.where(cand[:, None] & ~stick[:, None], friction, 0.0)
+            b_eff = b + dt_s * np.where((cand & ~stick & ~frictionless)[:, None], friction, 0.0)
             dv = self._pcg(b_eff, z, ctype, n, dt_s)
             self.dv_guess = dv
             self.last_passes += 1
-            if not self.contact or attempt == MAX_PASSES - 1:
+            if not self.contact or attempt == MAX_PASSES:
                 break
             # The constraint forces; contact points the object would have to pull are released; free
             # points that would still penetrate are added; the sets of stuck and sliding points follow
             # the cone; then the system is solved again from this solution. A point held one step too
             # long while the pinch rises stores tension that snaps back, so the passes go on until the
-            # sets are consistent (as a lifted tent peels a ring a pass).
+            # sets are consistent (as a lifted tent peels a ring a pass). Each change is one way within a
+            # step, so the passes end: a point released that comes back is held on the object without
+            # friction; one that slid and stopped sticks, and slides again if it must.
             r = (self._matvec(dv, dt_s) - b_eff) / dt_s
             fn_new = (r * n).sum(axis=1)
             ft = r - fn_new[:, None] * n
             ft_norm = np.sqrt((ft * ft).sum(axis=1))
-            release = cand & (fn_new < 0.0)
-            pen = self.free & ~cand & np.isfinite(d) & (((v + dv) * n).sum(axis=1) < v_land - 1e-9)
             load = np.maximum(fn_new, 0.0) + clamp
-            slip = cand & stick & ~release & (ft_norm > m.friction_static * load * (1 + 1e-9))
+            slip = cand & stick & (fn_new >= 0.0) & (ft_norm > m.friction_static * load * (1 + 1e-9))
+            if attempt == MAX_PASSES - 1:
+                # The last pass: only what Coulomb's bound needs, stuck points past their cone slide.
+                release = pen = stop = np.zeros(m.n_points, bool)
+                changed_load = False
+            else:
+                release = cand & ~frictionless & (fn_new < 0.0)
+                pen = self.free & ~cand & np.isfinite(d) & (((v + dv) * n).sum(axis=1) < v_land - 1e-9)
+                vn = v + dv
+                vt_new = vn - (vn * n).sum(axis=1)[:, None] * n
+                # Friction would drive a sliding point back: it sticks (once a step).
+                stop = cand & ~stick & ~restuck & ~frictionless & ((vt_new * slide_dir).sum(axis=1) > 0.0)
+                changed_load = (cand & ~stick & (np.abs(fn_new - fn) > 0.01 * load)).any()
             slide_dir[slip] = ft[slip] / ft_norm[slip, None]  # the friction takes over the hold's direction
-            vn = v + dv
-            vt_new = vn - (vn * n).sum(axis=1)[:, None] * n
-            stop = cand & ~stick & ((vt_new * slide_dir).sum(axis=1) > 0.0)  # friction would drive it
-            changed_load = (cand & ~stick & (np.abs(fn_new - fn) > 0.01 * load)).any()
+            restuck |= stop
             fn = fn_new
             friction = m.friction_kinetic * load[:, None] * slide_dir
             if not (release.any() or pen.any() or slip.any() or stop.any() or changed_load):
                 break
-            stick = (stick & ~slip) | stop | pen
+            released |= release
+            back = pen & released
+            frictionless |= back
+            stick = (stick & ~slip & ~release) | stop | (pen & ~back)
             cand = (cand & ~release) | pen
         v += dv
         if self.contact:
@@ -203,9 +218,21 @@ class ImplicitEuler(Solver):
                 ft = r[held] - (r[held] * n[held]).sum(axis=1)[:, None] * n[held]
                 state.friction_ratio_max = float((np.sqrt((ft * ft).sum(axis=1))
                                                   / np.maximum(m.friction_static * fn_h, 1e-300)).max())
+        x_old = x.copy()
+        f_air = self.forces.air.force.copy() if self.forces.air is not None else None
         x += dt_s * v
         x[pin] = targets
         self.finish_positions(state)
+        if f_air is not None:
+            # The pressure force as the step applies it: its value at the start less the pockets' Boyle and
+            # the rim's stiffness times the motion (taken implicitly), linear over the step.
+            dx = x - x_old
+            s_dx = np.zeros_like(dx)
+            self.forces.air.rank_one_matvec(dx, s_dx, 1.0)
+            pts, blocks = self.forces.air.rim_blocks()
+            if len(pts):
+                s_dx[pts] += np.einsum("kij,kj->ki", blocks, dx[pts])
+            self.applied_air_work_j += float((f_air * dx).sum() - 0.5 * (s_dx * dx).sum())
         if len(pin):
             r = (self._matvec(dv, dt_s) - b_eff) / dt_s  # the pinches' constraint forces
             self.store_pinch_forces(state, r[pin])
