@@ -311,7 +311,7 @@ def build_model(scene: dict, x_start: np.ndarray | None = None) -> Model:
         if obj["kind"] == "none":
             raise SceneError(f"air.initial_volume_cm3 = {air['initial_volume_cm3']!r} needs an object to trap air against "
                              "(object.kind = 'none')")
-        margin = max(air["dome_margin_m"], h) / size  # at least a grid spacing
+        margin = max(air["dome_margin_m"], 2.0 * h) / size  # at least two grid spacings
         if x_start is None:
             # The cloth starts as a low dome over that much air inside a flat margin that seals it. A cloth
             # too dry to seal (below wet.sealing_threshold) lets it escape: the dome just falls.

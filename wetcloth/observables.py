@@ -131,7 +131,7 @@ def summary(model, state) -> dict:
     h = heights_m(model, state) if finite else np.array([np.nan])
     lifted = lifted_area_m2(model, state)  # one collider query for both areas
     out = {
-        "t_s": state.t_s,
+        "t_s": round(state.t_s, 9),  # for people: 1.5, not 1.4999999999999996
         "steps": state.steps,
         "n_points": model.n_points,
         "integrator": model.integrator,

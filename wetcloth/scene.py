@@ -104,8 +104,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "air": {
         "initial_volume_cm3": _f(0.0, 0.0, 1e5, "air trapped under the cloth at the start, at atmospheric pressure"),
-        "dome_margin_m": _f(0.03, 0.0, 10.0, "the trapped air's dome rises inside a margin this wide, which lies flat on "
-                            "the object and seals it (a coarser grid widens it to one spacing)", lo_open=True),
+        "dome_margin_m": _f(0.05, 0.0, 10.0, "the trapped air's dome rises inside a margin this wide, which lies flat on "
+                            "the object and seals it (a coarser grid widens it to two spacings)", lo_open=True),
         "leak_conductance": _f(0.0, 0.0, 1.0, "m^3 per s per Pa: air seeps in at conductance * (P_o - P)"),
         "entry_pressure_pa": Key("float", "film", "suction at which air breaks in through the wet rim: 'film', the film's "
                                  "Laplace suction 2 W / wet.capillary_range_m; a measured value, at most that; inf, "
@@ -116,9 +116,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                               "gap volume (conservative); 'object_normal', its part along the object's normal only "
                               "(the older reading of eq. 3.7, which has a curl and does work the air does not)",
                               choices=("gradient", "object_normal")),
-        "rim_opening_m": _f(5e-4, 0.0, 0.05, "under suction a rim triangle's air load grows from 0 to full as its "
-                            "highest corner rises this far above contact.lift_gap_m (the wet rim fills thinner gaps; "
-                            "0: full at once, and the rim chatters)"),
+        "rim_opening_m": _f(5e-4, 0.0, 0.05, "a pocket triangle's share of its prism grows smoothly from 0 to 1 as its "
+                            "corners rise this far above contact.lift_gap_m (the wet rim's water fills thinner gaps; "
+                            "0: whole at once, and the volume jumps as the rim moves)"),
         "seal_width_m": _f(0.01, 0.0, 1.0, "a contact band narrower than this (and never less than two grid points) "
                            "does not seal: the lifted regions either side are one pocket"),
     },
@@ -143,7 +143,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "hold_edge": Key("bool", False, "hold the cloth's free edge where it starts (the rim of the sealed-piston experiment)"),
     },
     "solver": {
-        "integrator": Key("str", "xpbd", "time integrator", choices=("newton", "xpbd", "implicit", "symplectic")),
+        "integrator": Key("str", "newton", "time integrator", choices=("newton", "xpbd", "implicit", "symplectic")),
         "dt_s": _f(0.0, 0.0, 0.1, "step size; 0 picks the integrator's default (newton and xpbd 1/60 s: one frame; "
                    "symplectic 1/600 s with stable substeps; implicit 1/1000 s)"),
         "substeps": Key("int", 0, "xpbd: substeps per step (0 picks the default, "
@@ -151,9 +151,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                         "proportion", 0, 10000),
         "iterations": Key("int", 0, "xpbd: constraint passes per substep (0 picks the default, "
                           f"{DEFAULT_ITERATIONS['xpbd']}); each costs about one substep", 0, 1000),
-        "newton_tolerance_m": _f(1e-5, 0.0, 0.01, "newton: a step has converged when an iteration moves no point "
-                                 "further than this (and the contact sets hold)", lo_open=True),
-        "newton_max_iterations": Key("int", 50, "newton: iterations per step at most (counting those after a "
+        "newton_tolerance_m": _f(1e-3, 0.0, 0.01, "newton: a step has converged when the full Newton step moves no "
+                                 "point further than this (and the contact sets hold); the cheapest within the "
+                                 "accuracy criteria of docs/benchmarks.md", lo_open=True),
+        "newton_max_iterations": Key("int", 100, "newton: iterations per step at most (counting those after a "
                                      "contact set changed); past it the step is counted in solver_failures", 1, 10000),
         "gravity_m_s2": _f(9.8, 0.0, 100.0, "gravitational acceleration G (thesis eq. 3.3)"),
         "cg_tolerance": _f(1e-4, 0.0, 0.1, "implicit: relative residual at which conjugate gradients stops", lo_open=True),

@@ -13,13 +13,16 @@ pinches hold the cloth where it settled, and the run starts at rest.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from .control import Control
 from .model import Model, build_model
+from .scene import SceneWarning
 
 SETTLE_STEP_S = 0.05
-SETTLE_MOVE_M = 1e-5  # the newton integrator's default tolerance
+SETTLE_MOVE_M = 1e-5  # settled: a step of SETTLE_STEP_S moves no point further than this
 SETTLE_MAX_STEPS = 200
 
 
@@ -31,13 +34,20 @@ def settled(model: Model) -> tuple[Model, "object"]:
     from .solvers.newton import NewtonEuler
 
     solver = NewtonEuler(model)
+    solver.tol_m = min(solver.tol_m, 0.1 * SETTLE_MOVE_M)  # each settling step solved well inside the criterion
     hold = Control(pull_height_m=0.0, pull_speed_m_s=1.0)
     for _ in range(SETTLE_MAX_STEPS):
         hold.pull_height_m = float(np.mean(state.pinch_height_m)) if len(state.pinch_height_m) else 0.0
         x0 = state.x.copy()
         solver.step(state, state, hold, SETTLE_STEP_S)
-        if float(np.abs(state.x - x0).max()) < SETTLE_MOVE_M:
+        move = float(np.abs(state.x - x0).max())
+        if move < SETTLE_MOVE_M:
             break
+    else:
+        warnings.warn(SceneWarning(
+            f"the cloth over air.initial_volume_cm3 = {model.initial_air_m3 * 1e6:g} did not settle in "
+            f"{SETTLE_MAX_STEPS} steps of {SETTLE_STEP_S:g} s (its last moved {move * 1e3:.3g} mm): it starts "
+            "not quite at rest"), stacklevel=3)
     # The settled cloth at rest at t = 0, its air as it was (K, not P_o times the settled volume: the
     # settle pressed it by the cloth's weight).
     state.t_s, state.steps = 0.0, 0

@@ -60,6 +60,7 @@ while the coordinates stay the same.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import scipy.sparse as sp
@@ -75,14 +76,15 @@ from .base import Solver
 # held tangentially where it stuck (it may still lift off), held (a contact point away from the rim's band),
 # or pinned; and, for one iteration's system, free on the object and pressed on it (in its tangent plane).
 FREE, TANGENT, NORMAL, STUCK, PINNED = 0, 1, 2, 3, 4
-FRICTION_SLIP_M_S = 1e-2  # kinetic friction is smoothed below this slip speed
+FRICTION_SLIP_M_S = 2e-4  # kinetic friction is smoothed below this slip speed (a fifth of the sticking speed)
 STICK_SPEED_M_S = 1e-3  # a contact point that slid slower than this over a step sticks in the next
 ARMIJO = 1e-4
 PCG_RTOL = 1e-4  # an earlier factor preconditions conjugate gradients to this relative residual...
 PCG_MAX_ITERATIONS = 8  # ...within this many iterations, or the system is factored afresh
-BAND_RINGS = 2
-UPDATE_MOVE_M = 1e-4  # once an iteration moves no point further than this, held points past their cone slide  # contact points within this many rings of a moving one move too (the rim's band)
+BAND_RINGS = 1  # contact points within this many rings of a moving one move too (the rim's band)
+UPDATE_MOVE_M = 1e-4  # once an iteration moves no point further than this, held points past their cone slide
 MAX_HALVINGS = 30
+COST_PARTS = ("pockets", "gradient", "assembly", "factorisation", "solves", "line search", "other")
 
 
 def _friction_f0(y: np.ndarray, eps: float) -> np.ndarray:
@@ -97,6 +99,8 @@ def _friction_f1(y: np.ndarray, eps: float) -> np.ndarray:
 
 class NewtonEuler(Solver):
     name = "newton"
+    # What ``wetcloth bench accuracy`` sweeps besides the step: the tolerance each step is solved to.
+    accuracy_knobs = {"solver.newton_tolerance_m": (1e-3, 1e-4, 1e-5, 1e-6)}
 
     def __init__(self, model):
         super().__init__(model)
@@ -143,7 +147,8 @@ class NewtonEuler(Solver):
         self.last_iterations = 0
         self.last_set_updates = 0
         self.last_dofs = 0
-        self.cost_s = {}
+        # Where a step's wall time goes (s, summed over the run): wetcloth bench speed reports the split.
+        self.cost_s = dict.fromkeys(COST_PARTS, 0.0)
         self._factor = None  # the last factor of the reduced system, reused to precondition the next solves
         self.factorisations = 0
         self.pcg_iterations = 0
@@ -218,7 +223,14 @@ class NewtonEuler(Solver):
         return E, -force, (stiff, grad, rim_k)
 
     def _potential(self, x, want_grad=True):
-        """Phi(x) and, if asked, its gradient (N, 3) and what the Hessian needs."""
+        t0 = time.perf_counter()
+        try:
+            return self._potential_terms(x, want_grad)
+        finally:
+            self.cost_s["gradient" if want_grad else "line search"] += time.perf_counter() - t0
+
+    def _potential_terms(self, x, want_grad):
+        """Phi(x) and, if asked, its gradient (N, 3) and what the Hessian needs (:meth:`_potential`)."""
         h, m = self._h, self.model
         dx_hat = x - self._x_hat
         step = x - self._xn
@@ -291,6 +303,7 @@ class NewtonEuler(Solver):
 
     def _direction(self, grad, air_h, status, x):
         """The Newton direction (N, 3): the projected Hessian's system over the moving coordinates."""
+        t_assembly = time.perf_counter()
         ndof, dof, frame = self._frames(status)
         n_red = int(ndof.sum())
         self.last_dofs = n_red
@@ -331,6 +344,11 @@ class NewtonEuler(Solver):
         A = sp.csc_matrix((vals, cols, rowptr), shape=(n_red, n_red))  # symmetric: its CSR is its CSC
         rhs = np.empty(n_red)
         kernels.reduce(-grad, dof, ndof, frame, rhs)
+        # The unbalanced force on the moving coordinates, as the distance it would carry each point's mass
+        # in a step: the convergence test's second half (a stiff friction or contact makes small moves
+        # of a step that is far from balanced).
+        m_dof = np.repeat(self.mass, 3)[np.repeat(ndof > 0, 3) & (np.tile(np.arange(3), self.N) < np.repeat(ndof, 3))]
+        self._residual_m = float((np.abs(rhs) * (self._h * self._h) / m_dof).max()) if n_red else 0.0
         # Each sealed pocket's Boyle term, rank one in reduced coordinates: s_k u_k u_k^T.
         U, s_k = np.zeros((n_red, 0)), np.zeros(0)
         if stiff is not None and stiff.any():
@@ -346,6 +364,7 @@ class NewtonEuler(Solver):
                 kernels.reduce(g_full, dof, ndof, frame, col_k)
                 U[:, c_] = col_k
             s_k = stiff[ks]
+        self.cost_s["assembly"] += time.perf_counter() - t_assembly
         z = None
         if self._factor is not None:
             z = self._pcg(A, U, s_k, rhs, self._factor, ndof, frame)
@@ -355,11 +374,32 @@ class NewtonEuler(Solver):
         kernels.expand(z, dof, ndof, frame, out)
         return out
 
+    @staticmethod
+    def _lu(A):
+        """The sparse LU of a reduced matrix, with a symmetric fill-reducing order."""
+        return spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+
+    def __getstate__(self):
+        # SuperLU's factor does not pickle: keep the matrix it factored and factor it again on loading,
+        # so a simulation sent to a worker or saved goes on exactly as it would have here.
+        state = self.__dict__.copy()
+        if self._factor is not None:
+            state["_factor"] = {k: v for k, v in self._factor.items() if k != "lu"}
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        if self._factor is not None:
+            self._factor["lu"] = self._lu(self._factor["A"])
+
     def _factorise_and_solve(self, A, U, s_k, rhs, ndof, dof, frame):
-        """Factor the reduced matrix (sparse LU with a symmetric fill-reducing order), solve with the
-        pockets' rank-one terms by Woodbury, and keep the factor for the next solves."""
+        """Factor the reduced matrix, solve with the pockets' rank-one terms by Woodbury, and keep the
+        factor for the next solves."""
         self.factorisations += 1
-        lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        t0 = time.perf_counter()
+        lu = self._lu(A)
+        t1 = time.perf_counter()
+        self.cost_s["factorisation"] += t1 - t0
         z = lu.solve(rhs)
         Z = Cinv = None
         if len(s_k):
@@ -368,7 +408,8 @@ class NewtonEuler(Solver):
             Cinv = np.linalg.inv(np.diag(1.0 / s_k) + U.T @ Z)
             z = z - Z @ (Cinv @ (U.T @ z))
         self._factor = {"n": A.shape[0], "ndof": ndof.copy(), "dof": dof.copy(), "frame": frame.copy(), "lu": lu,
-                        "U": U, "Z": Z, "Cinv": Cinv}
+                        "A": A, "U": U, "Z": Z, "Cinv": Cinv}
+        self.cost_s["solves"] += time.perf_counter() - t1
         return z
 
     def _pcg(self, A, U, s_k, rhs, f, ndof, frame):
@@ -391,6 +432,13 @@ class NewtonEuler(Solver):
                 out = out + U @ (s_k * (U.T @ v))
             return out
 
+        t0 = time.perf_counter()
+        try:
+            return self._cg(precond, op, rhs)
+        finally:
+            self.cost_s["solves"] += time.perf_counter() - t0
+
+    def _cg(self, precond, op, rhs):
         z = precond(rhs)
         r = rhs - op(z)
         norm_b = float(np.linalg.norm(rhs))
@@ -414,9 +462,6 @@ class NewtonEuler(Solver):
             self.pcg_iterations += PCG_MAX_ITERATIONS
             return z
         return None
-        out = np.empty_like(x)
-        kernels.expand(z, dof, ndof, frame, out)
-        return out
 
     # -- the step ---------------------------------------------------------------------------------
     def _project_free(self, x, status):
@@ -447,8 +492,8 @@ class NewtonEuler(Solver):
         return self._finite & (g <= 1e-12)
 
     def _setup_friction(self, load_n, mu):
-        """Friction on the moving points with a normal load (lagged from the last step): mu F_n f0(|u_t|),
-        u_t the point's slip over the step, mu = mu_s where it stuck and mu_k where it slid."""
+        """Kinetic friction on the moving points with a normal load (lagged from the last step, shed by a
+        point that lifts off, :meth:`_shed`): mu_k F_n f0(|u_t|), u_t the point's slip over the step."""
         pts = np.flatnonzero(load_n > 0.0)
         self._friction = {"pts": pts, "n": self._n0[pts], "eps": FRICTION_SLIP_M_S * self._h,
                           "mu_lam": mu[pts] * load_n[pts]}
@@ -465,6 +510,12 @@ class NewtonEuler(Solver):
         return move & self.free
 
     def _step(self, state, control, dt: float) -> None:
+        t_step = time.perf_counter()
+        before = sum(self.cost_s.values())
+        self._newton_step(state, control, dt)
+        self.cost_s["other"] += (time.perf_counter() - t_step) - (sum(self.cost_s.values()) - before)
+
+    def _newton_step(self, state, control, dt: float) -> None:
         m = self.model
         h = dt
         self._h = h
@@ -485,6 +536,7 @@ class NewtonEuler(Solver):
         self._air = None
         air = self.forces.air
         self._P_o, self._p_e = m.atmospheric_pressure_pa, m.entry_pressure_pa
+        t_pockets = time.perf_counter()
         if air is not None:
             air.update(state, xn, d, n, h)
             M = len(state.pocket_air_pa_m3)
@@ -501,6 +553,7 @@ class NewtonEuler(Solver):
                 q0 = self._air["K"] / v_eff - self._P_o
                 at = np.isfinite(self._p_e) & (np.abs(np.abs(q0) - self._p_e) <= 1e-9 * self._P_o)
                 self._valve = np.where(self._air["sealed"] & at, np.sign(q0), 0).astype(np.int64)
+        self.cost_s["pockets"] += time.perf_counter() - t_pockets
         # Contact: the points on the object hold their place; in the rim's band those that stuck hold it
         # tangentially but may lift, and those that slid slide on with kinetic friction under their last
         # normal load.
@@ -531,7 +584,9 @@ class NewtonEuler(Solver):
                 # load); a held point outside the band that would lift or slip joins it, with its
                 # neighbours. Until none changes.
                 rounds += 1
-                if not self._update_sets(status, grad, x, load, mu_s):
+                changed = self._update_sets(status, grad, x, load, mu_s)
+                changed |= self._shed(status, x, load)
+                if not changed:
                     break
                 self._setup_friction(load, mu)
                 E, grad, air_h = self._potential(x)
@@ -563,12 +618,15 @@ class NewtonEuler(Solver):
             if self.trace is not None:
                 self.trace.append((iterations, alpha, move, E, phi, self.last_dofs))
             x = trial
-            converged = move < self.tol_m
+            # Converged when the full Newton step is below the tolerance (a line search that cut the step
+            # short has not converged, however small its move).
+            newton_step = float(np.abs(p).max())
+            converged = newton_step < self.tol_m
             lifted = (status == NORMAL) & ~self._on_object(x)
             if lifted.any():  # a point held tangentially that lifted off is free at once
                 status[lifted] = FREE
                 converged = False
-            elif move < UPDATE_MOVE_M and not converged:
+            elif newton_step < UPDATE_MOVE_M and not converged:
                 # Nearly converged: a held point past its cone slides now rather than after convergence.
                 E, grad, air_h = self._potential(x)
                 if self._update_sets(status, grad, x, load, mu_s):
@@ -580,6 +638,9 @@ class NewtonEuler(Solver):
         state.solver_failures += failures
         # The step's outcome: velocities, the reactions, which contact points stick next step.
         E, grad, _ = self._potential(x)
+        if self._air is not None:  # backward Euler applies the force at the step's end over its motion
+            _, air_grad, _ = self._air_terms(x, True)
+            self.applied_air_work_j += float((-air_grad * (x - xn)).sum())
         v = (x - xn) / h
         lam_now = (grad * self._n0).sum(axis=1)
         on_now = self._on_object(x) & (status != PINNED)
@@ -612,6 +673,14 @@ class NewtonEuler(Solver):
         self.finish_positions(state)
         if len(self.pinned):
             self.store_pinch_forces(state, grad[self.pinned])
+
+    def _shed(self, status, x, load) -> bool:
+        """Where Newton has converged, a moving point that left the object sheds its friction load (one way:
+        the rounds end). A point that reaches the object within a step takes its load in the next, as its
+        lag. Returns whether any load changed."""
+        off = (status == FREE) & ~self._on_object(x) & (load > 0.0)
+        load[off] = 0.0
+        return bool(off.any())
 
     def _update_sets(self, status, grad, x, load, mu_s) -> bool:
         """The rounds' updates (see :meth:`_step`); returns whether any point changed."""
