@@ -20,6 +20,7 @@ from typing import Any, Callable
 import numpy as np
 
 from wetcloth import Simulation, SceneError, build_model, list_scenes, load_scene
+from wetcloth.scene import SCHEMA
 from wetcloth.colour import PressureScale, pressure_on_cloth_pa, scene_scale
 from wetcloth.render import object_surface
 from wetcloth.scene import parse_override
@@ -42,10 +43,12 @@ MAX_LAG_S = 0.1  # behind real time by more than this: run in slow motion rather
 RESOLUTIONS = (10, 12, 16, 20, 25, 30, 40, 50)
 # Wall seconds per simulated second of the default scene (one_pinch, pulled as in the app), per
 # integrator at its defaults and resolution, measured headless with
-# `python -m wetcloth_app.measure_cost` on the 2-core development machine (xpbd: mean of two runs of
-# 0.3 s on the quiet machine; the others with the machine shared, so on the slow side). The app's
+# `python -m wetcloth_app.measure_cost` on the 2-core development machine (newton: 1.5 s simulated
+# with the other core busy; xpbd: mean of two runs of 0.3 s on the quiet machine; implicit and
+# symplectic with the machine shared, so on the slow side). The app's
 # default resolution is chosen from it (realtime_resolution): re-measure it, and the default follows.
 MEASURED_COST_S_PER_S: dict[str, dict[int, float]] = {
+    "newton": {10: 0.69, 12: 0.51, 16: 1.03, 20: 1.71, 25: 3.44, 30: 4.21, 40: 8.93, 50: 17.64},
     "xpbd": {10: 0.52, 12: 0.75, 16: 1.39, 20: 2.18, 25: 3.20, 30: 4.70, 40: 8.16, 50: 12.88},
     "implicit": {10: 5.4, 12: 4.7, 16: 9.5, 20: 17.1},
     "symplectic": {10: 24.9, 12: 31.5, 16: 50.7, 20: 72.0},
@@ -55,7 +58,7 @@ MEASURED_COST_S_PER_S: dict[str, dict[int, float]] = {
 # the rest. Measured in headless Chromium (tests/browser_measure.py): xpbd at resolution 12
 # (0.75 s per s headless) plays at 1.00x real time, at 16 (1.39) in slow motion.
 REALTIME_BUDGET = 0.8
-DEFAULT_INTEGRATOR = "xpbd"  # the scenes' integrator (wetcloth.scene's default)
+DEFAULT_INTEGRATOR = SCHEMA["solver"]["integrator"].default  # the scenes' integrator
 FALLBACK_RESOLUTION = 12  # an integrator with no measured cost
 
 
