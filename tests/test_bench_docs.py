@@ -67,6 +67,18 @@ def test_each_block_gets_the_current_file_and_nothing_else_changes(tmp_path, cap
     assert not [p for p in docs.iterdir() if p.name.startswith(".")]  # no temporary files left
 
 
+def test_the_readme_beside_the_docs_folder_is_filled_too(tmp_path, capsys):
+    """The README (in the docs folder's parent) includes a table the same way, by a path relative to it."""
+    docs = docs_folder(tmp_path)
+    readme = tmp_path / "README.md"
+    readme.write_text("# Project\n\n<!-- bench: docs/bench/peer.md -->\nold\n<!-- /bench -->\n\nAfter.\n")
+    rc, out, err = cli(capsys, "bench", "docs", "--docs", docs)
+    assert rc == 0, err
+    assert readme.read_text() == "# Project\n\n<!-- bench: docs/bench/peer.md -->\nPeer\n\n| c |\n|---|\n| 3 |\n" \
+                                 "<!-- /bench -->\n\nAfter.\n"
+    assert f"{readme}: 1 block, updated" in out
+
+
 @pytest.mark.parametrize("page, fragments", [
     ("<!-- bench: bench/accuracy.md -->\n<!-- /bench -->\n",
      ["benchmarks.md", "bench/accuracy.md", "cannot read", "wetcloth bench accuracy --out"]),

@@ -1,8 +1,8 @@
 """``wetcloth bench accuracy``: error against a converged reference, against cost.
 
-1. A reference per scene and resolution: the implicit integrator at a small
-   step (0.25 ms) with a tight conjugate-gradient tolerance, and the same at
-   twice that step. Implicit Euler is first order, so the change between the
+1. A reference per scene and resolution: the newton integrator (backward
+   Euler, solved to a tight tolerance) at a small step (1 ms), and the same at
+   twice that step. Backward Euler is first order, so the change between the
    two estimates the reference's own error; the convergence table shows it
    beside the smallest error reported against it.
 2. Every registered integrator over a range of steps (and of
@@ -15,11 +15,12 @@
    of each; the cost is the integrator's wall seconds per simulated second.
    An integrator that substeps to its stable step (``symplectic``) runs at its
    default only: its ``solver.dt_s`` is a reporting interval, not an accuracy
-   knob.
+   knob. One that declares ``accuracy_knobs`` (newton: its tolerance) runs at
+   each of their values at each step.
 3. The grid's share: each resolution against a finer grid (100 x 100) on the
    same observables and on the height field resampled (bilinearly, in cloth
    coordinates) at the coarse grid's points, all with the reference
-   integrator at its default 1 ms step (its time-step error, shown beside,
+   integrator at its default step (its time-step error, shown beside,
    is a fraction of the grid's).
 
 References cost minutes, so they are cached on disk (``--cache``, default
@@ -49,13 +50,14 @@ from ..solvers import SOLVERS
 from .common import (BenchError, Output, integrators, is_default, positive_float, positive_ints, pyplot, save_figure,
                      schema_accepts)
 
-REFERENCE = "implicit"
+REFERENCE = "newton"
+REFERENCE_TOLERANCE = {"solver.newton_tolerance_m": 1e-7}  # the reference solves each step this tightly
 FULL = dict(scenes=["one_pinch", "thesis_one_pinch_400cm3"], resolutions=[20, 30, 50], seconds=0.5, sample_s=0.05,
-            ref_dt_s=2.5e-4, ref_cg_tolerance=1e-6, steps=[1 / 1000, 1 / 240, 1 / 60, 1 / 30],
+            ref_dt_s=1e-3, ref_cg_tolerance=1e-7, steps=[1 / 1000, 1 / 240, 1 / 60, 1 / 30],
             grid_resolution=100, max_run_s=120.0)
-QUICK = dict(scenes=["one_pinch"], resolutions=[10], seconds=0.1, sample_s=0.05, ref_dt_s=5e-4, ref_cg_tolerance=1e-6,
+QUICK = dict(scenes=["one_pinch"], resolutions=[10], seconds=0.1, sample_s=0.05, ref_dt_s=2e-3, ref_cg_tolerance=1e-7,
              steps=[1 / 240, 1 / 60], grid_resolution=14, max_run_s=20.0)
-GRID_DT_S = 1e-3  # the grid comparison: the reference integrator at its default step on every grid
+GRID_DT_S = 1.0 / 60.0  # the grid comparison: the reference integrator at its default step on every grid
 OBSERVABLES = ("gap_volume_cm3", "suction_pa", "pull_force_n")
 # below these the reference's observable is taken as absent (no relative error is reported)
 OBSERVABLE_FLOORS = {"gap_volume_cm3": 0.01, "suction_pa": 1.0, "pull_force_n": 1e-4}
@@ -259,6 +261,9 @@ def settings_for(name: str, steps: list[float]) -> list[dict]:
             out += [{"solver.iterations": i} for i in _levels(its, (2, 4))]
         return out
     dts = sorted(set(list(steps) + [dt]))
+    declared = getattr(SOLVERS[name], "accuracy_knobs", {})
+    if declared:  # every step with each value of each declared knob (newton: its tolerance)
+        return [{"solver.dt_s": t, key: v} for t in dts for key, values in declared.items() for v in values]
     if "solver.iterations" in d:
         its = d["solver.iterations"]
         return [{"solver.dt_s": t, "solver.iterations": i} for t in dts for i in _levels(its, (0.5, 1, 2))]
@@ -274,6 +279,8 @@ def label(run: dict) -> str:
         s += f" x {run['substeps']} sub"
     if run.get("iterations"):
         s += f", {run['iterations']} it"
+    if run.get("newton_tolerance_m"):
+        s += f", tol {run['newton_tolerance_m'] * 1e3:g} mm"
     return s
 
 
@@ -337,11 +344,10 @@ def run(args) -> int:
     h = cfg["ref_dt_s"]
     out.note(f"bench accuracy: scenes {', '.join(cfg['scenes'])}; resolutions {cfg['resolutions']}; {cfg['seconds']} s "
              f"sampled every {cfg['sample_s']} s; reference {REFERENCE} at {h * 1e3:g} ms (check at {2 * h * 1e3:g} ms), "
-             f"cg tolerance {cfg['ref_cg_tolerance']:g}")
+             f"{', '.join(f'{k} {v:g}' for k, v in REFERENCE_TOLERANCE.items())}")
 
     def ref_over(n, dt):
-        return {"solver.integrator": REFERENCE, "cloth.resolution": n, "solver.dt_s": dt,
-                "solver.cg_tolerance": cfg["ref_cg_tolerance"]}
+        return {"solver.integrator": REFERENCE, "cloth.resolution": n, "solver.dt_s": dt, **REFERENCE_TOLERANCE}
 
     for name in names:  # compile and load what an integrator needs (numba kernels) before anything is timed
         try:
@@ -375,7 +381,11 @@ def run(args) -> int:
                            "is_default": is_default(name), "status": r["status"], "note": r.get("note", ""),
                            "dt_s": r.get("dt_s") or eff.get("solver.dt_s"),
                            **{k: r.get(k, eff.get(f"solver.{k}")) for k in KNOBS if f"solver.{k}" in eff},
-                           "default_settings": all(eff[k] == v for k, v in integrator_knobs(name).items())}
+                           **{k.split(".")[1]: v for k, v in setting.items() if k != "solver.dt_s" and k.split(".")[1] not in KNOBS},
+                           "default_settings": all(eff[k] == v for k, v in integrator_knobs(name).items())
+                           and all(setting.get(k, SCHEMA["solver"][k.split(".")[1]].default) ==
+                                   SCHEMA["solver"][k.split(".")[1]].default
+                                   for k in getattr(SOLVERS[name], "accuracy_knobs", {}))}
                     if r["status"] == "ok":
                         row.update(s_per_sim_s=r["wall_s"] / r["sim_s"], position_error_pct=position_error_pct(r, ref),
                                    **{f"{k}_error_pct": v for k, v in observable_errors_pct(r["obs"], ref["obs"]).items()})
@@ -416,6 +426,19 @@ def run(args) -> int:
     return 1 if any(r["status"] in ("error", "non-finite") for r in sweep_rows) else 0
 
 
+POSITION_CRITERION_PCT = 1.0  # RMS position error, % of the cloth's size
+OBSERVABLE_CRITERION_PCT = 5.0  # gap volume and pull force
+FRAME_RATE = 60.0  # the frames a second of the app and of the targets
+
+
+def within_criteria(row: dict) -> bool:
+    """A run accurate enough to stand for the converged answer: within 1% position error and 5% in gap
+    volume and pull force of the reference."""
+    return (row["position_error_pct"] <= POSITION_CRITERION_PCT
+            and all((row.get(k) or 0.0) <= OBSERVABLE_CRITERION_PCT
+                    for k in ("gap_volume_cm3_error_pct", "pull_force_n_error_pct")))
+
+
 def _tables(out, cfg, conv_rows, sweep_rows, grid_rows) -> None:
     ok = [r for r in sweep_rows if r["status"] == "ok"]
     header = ["scene", "points", "reference step", "position change on halving (%)", "gap volume (%)", "suction (%)",
@@ -439,8 +462,9 @@ def _tables(out, cfg, conv_rows, sweep_rows, grid_rows) -> None:
               "* marks an integrator's default settings", header, body,
               note="Observable errors: RMS over the samples relative to the reference's largest value; "
                    "suction is P_o - P of the lowest sealed pocket.")
-    header = ["integrator", "points", "cheapest settings under 1% position error (all scenes)", "s / sim s",
-              "worst position error (%)"]
+    header = ["integrator", "points", f"cheapest settings within the criteria ({len(cfg['scenes'])} scenes)",
+              "s / sim s", "frames / s", "worst position error (%)", "worst gap volume error (%)",
+              "worst pull force error (%)"]
     body = []
     for name in dict.fromkeys(r["integrator"] for r in sweep_rows):
         for n in cfg["resolutions"]:
@@ -448,13 +472,21 @@ def _tables(out, cfg, conv_rows, sweep_rows, grid_rows) -> None:
             for r in ok:
                 if r["integrator"] == name and r["n"] == n:
                     cand.setdefault(r["label"], []).append(r)
-            good = [(sum(x["s_per_sim_s"] for x in rs) / len(rs), lab, max(x["position_error_pct"] for x in rs))
-                    for lab, rs in cand.items()
-                    if len(rs) == len(cfg["scenes"]) and all(x["position_error_pct"] < 1.0 for x in rs)]
-            best = min(good) if good else None
-            body.append([name, n * n, best[1] if best else "none measured", best[0] if best else None,
-                         best[2] if best else None])
-    out.table("Cheapest settings whose position error stays under 1% of the cloth size", header, body)
+            good = [(sum(x["s_per_sim_s"] for x in rs) / len(rs), lab, rs) for lab, rs in cand.items()
+                    if len(rs) == len(cfg["scenes"]) and all(within_criteria(x) for x in rs)]
+            best = min(good, key=lambda g: g[0]) if good else None
+            if best is None:
+                body.append([name, n * n, "none measured", None, None, None, None, None])
+                continue
+            cost, lab, rs = best
+            body.append([name, n * n, lab, cost, FRAME_RATE / cost,
+                         *(max(x.get(k) or 0.0 for x in rs) for k in
+                           ("position_error_pct", "gap_volume_cm3_error_pct", "pull_force_n_error_pct"))])
+    out.page_table("accuracy_choice",
+                   f"The cheapest settings of each integrator within {POSITION_CRITERION_PCT:g}% RMS position error "
+                   f"(of the cloth's size) and {OBSERVABLE_CRITERION_PCT:g}% in gap volume and pull force, on every "
+                   f"scene, against the converged reference; frames / s counts frames of 1/{FRAME_RATE:g} s",
+                   header, body)
     if grid_rows:
         header = ["scene", "points", f"vs {grid_rows[0]['fine_n'] ** 2} points: height field (% of size)",
                   "gap volume (%)", "suction (%)", "pull force (%)",

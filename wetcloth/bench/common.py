@@ -134,6 +134,7 @@ class Output:
         self.plot_path = Path(plot) if plot else (self.out_dir / f"{name}.png" if self.out_dir else None)
         self.lines: list[str] = []
         self.tables: list[str] = []
+        self.pages: dict[str, list[str]] = {}  # further pages (file stem: tables), each written on its own
         self.made_by: list[tuple[str, int | None]] = []  # (command line, cores) of the rows, in order
         for path, flag in ((self.out_dir, "--out"), (self.plot_path.parent if self.plot_path else None, "--plot")):
             if path is None:
@@ -159,6 +160,12 @@ class Output:
         if not self.as_json:
             print(text, flush=True)
 
+    def page_table(self, stem: str, title: str, header: list[str], rows: list[list], note: str = "") -> None:
+        """A table that is also written on its own, as ``stem.md`` beside the benchmark's page (for a
+        page, such as the README, that includes only it)."""
+        self.table(title, header, rows, note)
+        self.pages.setdefault(stem, []).append(self.tables[-1])
+
     def note(self, text: str) -> None:
         print(text, file=sys.stderr, flush=True)
 
@@ -167,6 +174,8 @@ class Output:
             made_by = f"\n{made_by_text(self.made_by or [(COMMAND.get(), os.cpu_count())])}\n"
             atomic_write(self.out_dir / f"{self.name}.jsonl", "".join(l + "\n" for l in self.lines))
             atomic_write(self.out_dir / f"{self.name}.md", "\n".join(t + made_by for t in self.tables))
+            for stem, tables in self.pages.items():
+                atomic_write(self.out_dir / f"{stem}.md", "\n".join(t + made_by for t in tables))
 
 
 def pyplot():

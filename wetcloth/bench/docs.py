@@ -8,7 +8,7 @@ relative to the page::
     <!-- /bench -->
 
 so ``wetcloth bench speed --out docs/bench/`` and then ``wetcloth bench docs`` regenerate the page's
-tables instead of someone retyping numbers. Everything outside the blocks, and anything inside a
+tables instead of someone retyping numbers. The README beside the docs folder is filled the same way. Everything outside the blocks, and anything inside a
 fenced code block, is left as it is.
 """
 
@@ -87,7 +87,9 @@ def run(args) -> int:
     if not folder.is_dir():
         raise BenchError(f"--docs {folder}: not a folder; expected the folder of the Markdown pages (default docs)")
     total = 0
-    for page in sorted(folder.glob("*.md")):
+    # The docs pages, and the README beside the folder (its table for choosing an integrator).
+    readme = folder.resolve().parent / "README.md"
+    for page in [*sorted(folder.glob("*.md")), *([readme] if readme.is_file() else [])]:
         blocks, written = update_page(page)
         total += blocks
         if blocks:
