@@ -206,12 +206,7 @@ def test_every_relative_link_resolves_to_a_file_in_the_repository(page):
     assert not problems, "\n".join(problems)
 
 
-README_LEAVES = pytest.mark.xfail(strict=True, reason="README still links outside the repository; "
-                                                      "issue 21's README rewrite removes them")
-
-
-@pytest.mark.parametrize("page", [pytest.param(p, marks=README_LEAVES) if p == README_PATH else p for p in PAGES],
-                         ids=page_id)
+@pytest.mark.parametrize("page", PAGES, ids=page_id)
 def test_no_path_leads_outside_the_repository(page):
     """A clone has nothing beside the repository: no link or path in a code span may lead out of it."""
     problems = outside_paths(page)
