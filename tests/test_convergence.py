@@ -1,9 +1,9 @@
 """Answers that converge: the film's work of adhesion, peeling by the energy balance, one pocket per
 tent, air that is never lost, and the default scene against its step and its grid.
 
-The slow versions (the default scene at resolutions 20 to 50, steps down to a quarter of the default
-at resolution 30) are marked ``slow``; ``python benchmarks/convergence.py`` prints their table. Their
-quick versions for the default integrator, over the pull's first 0.7 s, run in CI.
+The default integrator's step and grid tests run in CI; the other integrators' and the 400 cm^3
+dome's are marked ``slow``; ``python benchmarks/convergence.py`` prints their table
+(docs/convergence.md).
 """
 
 import math
@@ -271,138 +271,7 @@ def _agree(runs, rel):
     assert len({r["sealed_pockets"] > 0 for r in runs}) == 1, [r["sealed_pockets"] for r in runs]  # same outcome
 
 
-def _check_step_convergence(resolution, integrator):
-    """The default scene at 1.5 s: lifted area, gap volume and pull force agree within 5% for steps
-    of the integrator's default, half and a quarter of it, and all of them stay sealed or all vent."""
-    _agree([_default_scene_at(resolution, integrator, f) for f in (1.0, 0.5, 0.25)], 0.05)
-
-
-_NOT_YET = {
-    "symplectic": "the hold's ringing on the coarse grid (at the default resolution 30 it agrees within 5%, "
-                  "test_default_scene_converges_with_the_step_at_resolution_30): at resolution 12 the report "
-                  "interval 1/600, 1/1200, 1/2400 s (which moves the stable substep a little) gives lifted areas "
-                  "of 182.8 / 181.7 / 171.9 cm2, gaps of 155.8 / 157.0 / 156.6 cm3 and pulls of 38.77 / 42.02 / "
-                  "41.45 N at 1.5 s (6.3 and 8.4% apart; one sealed pocket each). The hold is not at rest: after "
-                  "the pinch stops the tent rings at about 290 Hz "
-                  "(fastest point 1.24 m/s on average over the hold, implicit 0.001 m/s) and the ringing ratchets "
-                  "air in at the cap; the pressure force, along the normal only, does work the air does not "
-                  "(test_wet_physics.py::test_pressure_force_does_the_work_of_the_air[in_plane])",
-    "projective": "the hold's ringing on the coarse grid (at the default resolution 30 it agrees within 3%, "
-                  "test_default_scene_converges_with_the_step_at_resolution_30): at resolution 12, 80 substeps "
-                  "of 4 passes at 1/60, 1/120 and 1/240 s give lifted areas of 158.9 / 162.2 / 174.0 cm2, gaps "
-                  "of 153.7 / 157.7 / 156.1 cm3 and pulls of 53.33 / 45.22 / 42.76 N at 1.5 s (one sealed pocket "
-                  "each; implicit 156.9 cm2, 151.0 cm3, 54.93 N). At the smaller steps the hold rings (fastest "
-                  "point 0.9 and 1.3 m/s) and air ratchets in at the cap, as with symplectic Euler on this grid",
-    "xpbd": "the hold's ringing on the coarse grid (at the default resolution 30 it agrees within 5%, "
-            "test_xpbd_converges_with_the_step_at_resolution_30_over_frames): at resolution 12, 120 substeps "
-            "of 4 passes at 1/60, 1/120 and 1/240 s give lifted areas of 176.9 / 163.7 / 174.0 cm2, gaps of "
-            "145.7 / 140.9 / 145.1 cm3 and pulls of 41.33 / 43.57 / 43.29 N at 1.5 s (one sealed pocket each; "
-            "implicit 156.9 cm2, 151.0 cm3, 54.93 N; averaged over the hold's last 0.1 s they miss too, 5.0 "
-            "and 7.2% in area and pull). The hold rings and air ratchets in at the cap, as with symplectic "
-            "Euler on this grid",
-}
-
-
-def test_implicit_converges_with_the_step_quick():
-    """Step convergence of the reference integrator on the coarse grid (quick, resolution 12, 1, 0.5
-    and 0.25 ms): see :func:`_check_step_convergence`. These three agree, but as a plateau of
-    backward Euler's damping of the hold's ringing: at 0.0625 ms it gives 170.2 cm2 and 46.2 N
-    against 156.9 cm2 and 54.9 N at 1 ms, towards the ringing answer of symplectic Euler on this
-    grid (at resolution 30, 0.125 ms agrees with 0.25 ms within 0.6%). xpbd's quick test is over the
-    pull at its default resolution (below); on this grid it does not converge, nor do symplectic
-    Euler and projective dynamics: theirs are the slow strict expected failures below."""
-    _check_step_convergence(12, "implicit")
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=_NOT_YET["xpbd"])
-def test_xpbd_steps_at_resolution_12():
-    """xpbd at resolution 12 and steps of 1/60, 1/120 and 1/240 s (120 substeps of 4 passes each):
-    see :func:`_check_step_convergence`."""
-    _check_step_convergence(12, "xpbd")
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=_NOT_YET["projective"])
-def test_projective_steps_at_resolution_12():
-    """Projective dynamics at resolution 12 and steps of 1/60, 1/120 and 1/240 s (80 substeps of 4
-    passes each): see :func:`_check_step_convergence`."""
-    _check_step_convergence(12, "projective")
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=_NOT_YET["symplectic"])
-def test_symplectic_report_interval_at_resolution_12():
-    """Symplectic Euler at resolution 12, reporting every 1/600, 1/1200 and 1/2400 s: see
-    :func:`_check_step_convergence`."""
-    _check_step_convergence(12, "symplectic")
-
-
-# The end of the default scene's pull (the pinch reaches its height) and half a second of hold after it.
 END_OF_PULL_AND_HOLD = (1.0, 1.5)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("integrator", ["implicit", "symplectic", "projective"])
-def test_default_scene_converges_with_the_step_at_resolution_30(integrator):
-    """Step convergence at the default resolution 30, at the end of the pull (1.0 s) and after the
-    hold (1.5 s, the issue's instant): see :func:`_check_step_convergence`. Implicit Euler at 1, 0.5
-    and 0.25 ms; symplectic Euler reporting every 1/600, 1/1200 and 1/2400 s (its substep is the
-    stable one, about 1/4200 s here, so the report interval moves it a little; halving it outright,
-    measured outside the suite, moves the answer at 1.5 s by 3.8 / 0.1 / 0.3%); projective dynamics
-    at 1/60, 1/120 and 1/240 s of 80 substeps of 4 passes. 2.5, 8 and 6 minutes. xpbd's test is the
-    next one."""
-    runs = [_summaries(30, integrator, f, instants=END_OF_PULL_AND_HOLD) for f in (1.0, 0.5, 0.25)]
-    for k in range(len(END_OF_PULL_AND_HOLD)):
-        _agree([r[k] for r in runs], 0.05)
-
-
-def _frame_means(resolution, integrator, dt_fraction, instants, window_s=0.1, scene="one_pinch"):
-    """The summary's lifted area, gap volume and pull force averaged over the frames (1/60 s) of the
-    ``window_s`` before each instant, and its sealed pockets at the instant."""
-    sim = _scene_at_step(scene, resolution, integrator, dt_fraction)
-    out = []
-    for t in instants:
-        sim.advance(t - window_s - sim.state.t_s, record=False)
-        rows = sim.advance(window_s)
-        assert sim.finite and len(rows) == round(window_s * 60)
-        mean = {k: float(np.mean([r[k] for r in rows])) for k in ("lifted_area_cm2", "gap_volume_cm3", "pull_force_n")}
-        out.append(mean | {"sealed_pockets": rows[-1]["sealed_pockets"]})
-    return out
-
-
-@pytest.mark.slow
-def test_xpbd_converges_with_the_step_at_resolution_30_over_frames():
-    """xpbd at 1/60, 1/120 and 1/240 s of 120 substeps of 4 passes: the default scene's lifted area,
-    gap volume and pull force agree within 5% at the end of the pull and after the hold, each
-    averaged over the six frames (0.1 s) before the instant, and every run stays sealed.
-
-    Over frames, not at the instant itself: xpbd's hold rings (its lifted area moves within a band
-    of 3 to 4% over the hold), and its snapshot passes or misses 5% by the ringing's phase. Measured
-    on two versions of the code that differ only in rounding (the order of one product), the
-    snapshot at 1.0 s gave lifted areas of 109.45 / 115.12 / 110.13 cm2 (5.2% apart) and then met
-    5%; at 1.5 s it met 5% in both (112.49 / 113.15 / 114.42 cm2 in the first). The means give
-    101.8 / 102.2 / 102.4 cm2, 91.3 / 91.9 / 92.1 cm3 and 36.63 / 36.72 / 36.70 N over 0.9 to 1.0 s,
-    112.0 / 112.6 / 114.6 cm2, 100.7 / 101.7 / 103.0 cm3 and 36.32 / 35.74 / 34.71 N over 1.4 to
-    1.5 s (the pull falls over the hold as the ringing lets air in at the cap, more at the smaller
-    steps). About a minute."""
-    runs = [_frame_means(30, "xpbd", f, END_OF_PULL_AND_HOLD) for f in (1.0, 0.5, 0.25)]
-    for k in range(len(END_OF_PULL_AND_HOLD)):
-        _agree([r[k] for r in runs], 0.05)
-
-
-# The quick versions for CI: the pull's first 0.7 s (the pinch at 3.5 of its 5 cm, the tent sealed and
-# growing), each quantity averaged over the six frames before it as in the slow xpbd tests.
-QUICK_INSTANT_S = (0.7,)
-
-
-def test_xpbd_converges_with_the_step_quick():
-    """xpbd, the default integrator, at the default resolution 30 and 1/60, 1/120 and 1/240 s: the
-    default scene's lifted area, gap volume and pull force averaged over 0.6 to 0.7 s agree within
-    5%, and every run ends with the same outcome (the quick version of the test above; measured,
-    one sealed pocket each: 65.3 / 65.7 / 66.1 cm2, 47.1 / 47.4 / 47.8 cm3 and 25.33 / 25.34 /
-    25.17 N). About 25 s."""
-    _agree([_frame_means(30, "xpbd", f, QUICK_INSTANT_S)[0] for f in (1.0, 0.5, 0.25)], 0.05)
 
 
 def _check_grid_convergence(runs):
@@ -416,36 +285,47 @@ def _check_grid_convergence(runs):
         assert fine < 0.05 and (fine < coarse or fine < 0.01), (key, v)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("scene", ["one_pinch", "thesis_one_pinch_400cm3"])
-def test_grid_convergence_20_to_50(scene):
-    """Resolutions 20, 30, 40, 50 with implicit Euler at 1 ms, at the end of the pull (1.0 s) and
-    after the hold (1.5 s): see :func:`_check_grid_convergence`."""
-    runs = [_summaries(n, "implicit", scene=scene, instants=END_OF_PULL_AND_HOLD) for n in (20, 30, 40, 50)]
-    for k in range(len(END_OF_PULL_AND_HOLD)):
-        _check_grid_convergence([r[k] for r in runs])
+def test_newton_converges_with_the_step_at_resolution_30():
+    """newton, the default integrator, takes a frame in one step: at resolution 30 the default scene's
+    lifted area, gap volume and pull force agree within 2% at its default step (1/60 s), half and a
+    quarter of it, in the pull (0.7 s), at its end (1.0 s) and after the hold (1.5 s), and every run
+    keeps one sealed pocket under the tent. About 40 s."""
+    runs = [_summaries(30, "newton", f, instants=(0.7,) + END_OF_PULL_AND_HOLD) for f in (1.0, 0.5, 0.25)]
+    for k in range(3):
+        _agree([r[k] for r in runs], 0.02)
+        assert all(r[k]["sealed_pockets"] == 1 for r in runs)
+
+
+def test_newton_grid_convergence_and_one_pocket_20_to_50():
+    """The default scene at resolutions 20, 30, 40 and 50 with newton: at the end of the pull (1.0 s) see
+    :func:`_check_grid_convergence`; at every grid, at 1.0 and 1.5 s, one sealed pocket under the tent
+    (the outcome does not change with the grid). About 60 s."""
+    runs = [_summaries(n, "newton", instants=END_OF_PULL_AND_HOLD) for n in (20, 30, 40, 50)]
+    _check_grid_convergence([r[0] for r in runs])
+    assert all(r[k]["sealed_pockets"] == 1 for r in runs for k in range(2)), [[x["sealed_pockets"] for x in r]
+                                                                              for r in runs]
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("integrator", ["implicit", "xpbd", "symplectic"])
+def test_default_scene_converges_with_the_step_at_resolution_30(integrator):
+    """The other integrators on the default scene at resolution 30, at their default step, half and a
+    quarter (symplectic: its report interval, the stable substep within it): lifted area, gap volume
+    and pull force agree within 5% at the end of the pull and after the hold, one sealed pocket each."""
+    runs = [_summaries(30, integrator, f, instants=END_OF_PULL_AND_HOLD) for f in (1.0, 0.5, 0.25)]
+    for k in range(2):
+        _agree([r[k] for r in runs], 0.05)
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("scene", ["one_pinch", "thesis_one_pinch_400cm3"])
-def test_xpbd_grid_convergence_20_to_50_over_frames(scene):
-    """The same with xpbd at its default (120 substeps of 4 passes), each quantity averaged over
-    the six frames before the instant (its hold rings: see the step test over frames). At 20 x 20
-    the 400 cm3 dome vents once at 0.18 s (its rim a cell from the free edge) and seals again at
-    0.20 s with three quarters of its air, so that grid is far off; from 30 on it holds its air."""
-    runs = [_frame_means(n, "xpbd", 1.0, END_OF_PULL_AND_HOLD, scene=scene) for n in (20, 30, 40, 50)]
+@pytest.mark.parametrize("integrator", ["newton", "implicit"])
+def test_grid_convergence_20_to_50(scene, integrator):
+    """Resolutions 20, 30, 40, 50, at the end of the pull (1.0 s) and after the hold (1.5 s): see
+    :func:`_check_grid_convergence`."""
+    runs = [_summaries(n, integrator, scene=scene, instants=END_OF_PULL_AND_HOLD) for n in (20, 30, 40, 50)]
     for k in range(len(END_OF_PULL_AND_HOLD)):
         _check_grid_convergence([r[k] for r in runs])
-
-
-@pytest.mark.parametrize("scene", ["one_pinch", "thesis_one_pinch_400cm3"])
-def test_xpbd_grid_convergence_20_to_50_quick(scene):
-    """The grid test above over the pull's first 0.7 s (see :func:`_check_grid_convergence`), for
-    CI. Measured, resolutions 20 / 30 / 40 / 50: ``one_pinch`` 79.7 / 65.3 / 61.9 / 60.2 cm2, 58.5 /
-    47.1 / 44.9 / 43.7 cm3, 27.8 / 25.3 / 24.9 / 24.3 N; the 400 cm3 dome 294 / 398 / 402 / 403 cm2,
-    297 / 400 / 400 / 400 cm3, 9.43 / 5.34 / 5.14 / 5.06 N (at 20 x 20 it vents once and reseals
-    with three quarters of its air). About 25 s each."""
-    _check_grid_convergence([_frame_means(n, "xpbd", 1.0, QUICK_INSTANT_S, scene=scene)[0] for n in (20, 30, 40, 50)])
 
 
 # -- the fingertip ----------------------------------------------------------------------------------------

@@ -13,11 +13,17 @@ from conftest import INTEGRATORS, make_sim
 G = 9.8
 
 
+# newton takes a frame in one backward Euler step, first order: after t its free fall and its slide are
+# (1 + h / t) too far (3.3% at 0.5 s, 5.6% at 0.3 s in steps of 1/60 s), so the laws below check it at a
+# step where that error is under their tolerance (a tenth of a frame).
+LAW_STEP = {"newton": {"solver__dt_s": 1.0 / 600.0}}
+
+
 @pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_free_fall_matches_g_t2_over_2(integrator):
     """Free fall, no object, no drag: the drop after 0.5 s is g t^2 / 2 within 1%."""
     sim = make_sim(None, object__kind="none", pull__points=[], cloth__resolution=6, cloth__air_drag_kg_m2_s=0.0,
-                   solver__integrator=integrator)
+                   solver__integrator=integrator, **LAW_STEP.get(integrator, {}))
     sim.advance(0.5, record=False)
     drop = -observables.heights_m(sim.model, sim.state).mean()
     expected = 0.5 * G * sim.state.t_s**2
@@ -55,7 +61,7 @@ def test_tilted_plane_above_friction_angle_slides_at_coulomb_rate(integrator):
     """Coulomb: on a 30 degree slope (tan 30 = 0.58 > mu_s = 0.4) the cloth slides down with
     a = g (sin 30 - mu_k cos 30); the distance after 0.3 s is a t^2 / 2 within 3%."""
     sim = make_sim(None, object__tilt_deg=30.0, pull__points=[], cloth__resolution=8, cloth__air_drag_kg_m2_s=0.0,
-                   solver__integrator=integrator)
+                   solver__integrator=integrator, **LAW_STEP.get(integrator, {}))
     sim.advance(0.3, record=False)
     mu_k = sim.model.friction_kinetic
     a = G * (math.sin(math.radians(30)) - mu_k * math.cos(math.radians(30)))

@@ -34,19 +34,29 @@ def _mid_step_solver(scene="one_pinch", resolution=12, seconds=0.6, **overrides)
 
 def test_the_potentials_gradient_is_its_derivative():
     """Every force newton steps with is the gradient of the potential it minimises: along random
-    directions (moving the points off the object and those that slide, the ones the step moves) the
-    central difference of Phi matches grad Phi . delta within 1e-6 relative, in the default scene's pull
-    (springs, damping, bending, gravity, adhesion, grip, the pocket's air and kinetic friction in it)."""
+    directions (moving the points off the object any way, and those that slide along it) the
+    central difference of Phi (steps of 10 nm: a spring's energy is only C1 where it passes its rest
+    length) matches grad Phi . delta within 1e-6 relative, in the default scene's pull (springs, damping, bending, gravity, adhesion, grip, the pocket's air and, along the
+    object, kinetic friction in it)."""
     sim, solver, x, status = _mid_step_solver()
     E, grad, _ = solver._potential(x)
-    assert solver._air is not None and len(solver._friction["pts"]) > 0  # the air and friction are in it
+    friction = solver._friction["pts"]
+    assert solver._air is not None and len(friction) > 0  # the air and friction are in it
     g = solver._d0 + ((x - solver._xn) * solver._n0).sum(axis=1)
-    moving = ((status == 0) & (g > 1e-4))[:, None]  # off the object, clear of the gap's kink
+    off = ((status == 0) & (g > 1e-4))[:, None]  # off the object, clear of the gap's kink: any direction
+    sliding = np.zeros(len(x), bool)
+    sliding[friction] = True
+    n = solver._n0
     rng = np.random.default_rng(2)
-    for _ in range(4):
-        delta = rng.normal(size=x.shape) * 1e-7 * moving
-        up, down = solver._potential(x + delta, want_grad=False), solver._potential(x - delta, want_grad=False)
-        assert (up - down) / 2.0 == pytest.approx(float((grad * delta).sum()), rel=1e-6)
+    for motion in ("off the object", "sliding on it"):
+        for _ in range(3):
+            delta = rng.normal(size=x.shape) * 1e-8
+            if motion == "off the object":
+                delta = delta * off
+            else:  # the sliding points along the object (their friction), clear of the contact's kink
+                delta = (delta - (delta * n).sum(axis=1)[:, None] * n) * sliding[:, None]
+            up, down = solver._potential(x + delta, want_grad=False), solver._potential(x - delta, want_grad=False)
+            assert (up - down) / 2.0 == pytest.approx(float((grad * delta).sum()), rel=1e-6), motion
 
 
 def test_an_iteration_never_raises_the_potential_and_a_failure_is_counted(monkeypatch):
@@ -58,7 +68,7 @@ def test_an_iteration_never_raises_the_potential_and_a_failure_is_counted(monkey
     sim.solver.trace = []
     sim.advance(0.5, record=False)
     assert len(sim.solver.trace) > 30
-    assert all(after < before for _, _, _, before, after, _ in sim.solver.trace)
+    assert all(after <= before for _, _, _, before, after, _ in sim.solver.trace)  # equal: a step at round-off
     assert sim.summary()["solver_failures"] == 0
     solver = sim.solver
     direction = solver._direction

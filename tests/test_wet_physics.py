@@ -154,7 +154,7 @@ def test_the_air_force_does_no_work_round_a_closed_loop():
     for reading in ("gradient", "object_normal"):
         sim = cloth_over_table(12, cone, "one_pinch")
         m, st = sim.model, sim.state
-        sim_r = make_sim("one_pinch", cloth__resolution=12, air__pressure_force=reading)
+        sim_r = make_sim("one_pinch", cloth__resolution=12, air__pressure_force=reading, solver__integrator="implicit")
         air = sim_r.solver.forces.air
         x = st.x.copy()
         d, n = m.collider.query(x)
@@ -272,14 +272,14 @@ def test_thesis_claims_at_five_cm_centre_pull():
 def test_entry_pressure_caps_suction_and_lowers_the_pull():
     """Capillary entry pressure: with the film's p_entry = 2 W / h_c (5.76 kPa for a soaked cloth and
     a 50 um film), P_o - P stays at or below it (relative 1e-9) at every step, and the pull force is
-    below the sealed model's."""
-    sealed = _centre_pull(solver__integrator="implicit")
-    sim = make_sim("real_one_pinch_0cm3", cloth__resolution=20, pull__speed_m_s=0.1, solver__integrator="implicit")
+    below half the sealed model's (the thesis's inf, whose full vacuum the rim holds at 5 cm)."""
+    sealed = _centre_pull()
+    sim = make_sim("real_one_pinch_0cm3", cloth__resolution=20, pull__speed_m_s=0.1)
     wet = sim.model.scene["wet"]
     p_entry = 2.0 * 1.0 * wet["surface_tension_n_m"] * 2.0 / wet["capillary_range_m"]  # 2 W / h_c, theta = 0
     assert sim.model.entry_pressure_pa == pytest.approx(p_entry, rel=1e-12)
     suction = []
-    for _ in range(650):
+    for _ in range(round(0.65 / sim.model.dt_s)):
         sim.step()
         suction.append(P_O - observables.pocket_pressure_pa(sim.model, sim.state))
         assert suction[-1] <= p_entry * (1 + 1e-9)

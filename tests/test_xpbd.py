@@ -145,9 +145,9 @@ def test_bad_knobs_name_key_value_and_range(key, value):
     assert ("[0, " in msg) or ("one of" in msg and "'xpbd'" in msg)
 
 
-def test_default_is_xpbd_one_frame_in_120_substeps_of_four_passes():
-    """The defaults: solver.integrator = 'xpbd', a step of one frame (1/60 s) in 120 substeps of four passes."""
-    sim = make_sim(None, cloth__resolution=6)
+def test_xpbds_default_is_one_frame_in_120_substeps_of_four_passes():
+    """xpbd's defaults: a step of one frame (1/60 s) in 120 substeps of four passes."""
+    sim = make_sim(None, cloth__resolution=6, solver__integrator="xpbd")
     assert isinstance(sim.solver, SmallStepsXPBD)
     assert sim.model.dt_s == pytest.approx(1.0 / 60.0)
     assert (sim.solver.substeps, sim.solver.iterations) == (120, 4)
