@@ -4,6 +4,8 @@
     python benchmarks/convergence.py --resolutions 20 30 --steps 1 0.5 --integrators implicit
     python benchmarks/convergence.py --json               # one JSON object per line
     python benchmarks/convergence.py --at 1.0             # also at 1 s, the end of the default scene's pull
+    python benchmarks/convergence.py --integrators newton xpbd implicit --coarse-only symplectic --at 1.0 \
+        --out docs/bench/convergence.md
 
 Each run is ``wetcloth run SCENE --seconds 1.5`` with one override changed; the table gives the
 lifted area, gap volume, pull force, sealed pockets and pocket pressure at 1.5 s, and the change
@@ -18,6 +20,7 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
 
 SCENES = ("one_pinch", "thesis_one_pinch_400cm3")
 FIELDS = ("lifted_area_cm2", "gap_volume_cm3", "pull_force_n")
@@ -58,18 +61,22 @@ def main(argv=None) -> int:
                          "(none: no step runs)")
     ap.add_argument("--step-resolution", type=int, default=30)
     ap.add_argument("--integrators", nargs="*", default=None, help="default: the scene's default integrator")
+    ap.add_argument("--coarse-only", nargs="*", default=[], metavar="NAME",
+                    help="integrators run on the grids up to --step-resolution only, and not against the step "
+                         "(symplectic: its step is its stable substep, and a fine grid takes hours)")
     ap.add_argument("--scenes", nargs="*", default=list(SCENES))
     ap.add_argument("--seconds", type=float, default=1.5)
     ap.add_argument("--at", type=float, nargs="*", default=[],
                     help="earlier instants (s) to report too, e.g. 1.0: the end of the default scene's pull")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--out", metavar="FILE", help="also write the tables (Markdown) to FILE, whole or not at all")
     a = ap.parse_args(argv)
 
     from wetcloth.model import DEFAULT_DT_S
     from wetcloth.scene import SCHEMA
 
-    integrators = a.integrators or [SCHEMA["solver"]["integrator"].default]
+    integrators = list(dict.fromkeys((a.integrators or [SCHEMA["solver"]["integrator"].default]) + a.coarse_only))
     bad = [t for t in a.at if not 0.0 < t < a.seconds]
     if bad:
         ap.error(f"--at {bad[0]!r}: every instant must lie between 0 and --seconds = {a.seconds!r}")
@@ -77,10 +84,11 @@ def main(argv=None) -> int:
     jobs, groups = [], []
     for scene in a.scenes:
         for integ in integrators:
-            g = [(scene, {"solver.integrator": integ, "cloth.resolution": n}, times) for n in a.resolutions]
+            res = [n for n in a.resolutions if integ not in a.coarse_only or n <= a.step_resolution]
+            g = [(scene, {"solver.integrator": integ, "cloth.resolution": n}, times) for n in res]
             groups.append(("resolution", scene, integ, len(jobs), len(g)))
             jobs += g
-    for integ in integrators if a.steps else ():
+    for integ in [i for i in integrators if i not in a.coarse_only] if a.steps else ():
         g = [("one_pinch", {"solver.integrator": integ, "cloth.resolution": a.step_resolution,
                             "solver.dt_s": DEFAULT_DT_S[integ] * f}, times) for f in a.steps]
         groups.append(("step", "one_pinch", integ, len(jobs), len(g)))
@@ -100,22 +108,36 @@ def main(argv=None) -> int:
             for r in run_rows:
                 print(json.dumps(r))
         return 0
-    for kind, scene, integ, start, count in groups:
+    text = []
+    # One table per scene, kind (grid or step) and instant, a block of rows per integrator.
+    for kind, scene in dict.fromkeys((g[0], g[1]) for g in groups):
         for k, t in enumerate(times):
-            rows = [run_rows[k] for run_rows in results[start:start + count]]
-            print_table(rows, f"{scene}, {integ}, {t:g} s, against the {kind}")
+            blocks = [(integ, [run_rows[k] for run_rows in results[start:start + count]])
+                      for kd, sc, integ, start, count in groups if (kd, sc) == (kind, scene)]
+            what = "the grid, each integrator at its default step" if kind == "resolution" else (
+                f"the step at resolution {a.step_resolution}: the default, then fractions of it")
+            text.append(table(blocks, f"{scene} at {t:g} s, against {what}"))
+    command = "python benchmarks/convergence.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    text.append(f"Made by `{command.strip()}` on a machine with {os.cpu_count()} cores.\n")
+    print("\n".join(text))
+    if a.out:
+        from wetcloth.files import atomic_write
+
+        atomic_write(Path(a.out), "\n".join(text))
     return 0
 
 
-def print_table(rows: list[dict], title: str) -> None:
-    print(f"\n{title}")
-    print("| resolution | step (ms) | lifted area (cm2) | gap volume (cm3) | pull force (N) | sealed pockets "
-          "| pocket pressure (kPa) | change (area / volume / force) |")
-    print("|---|---|---|---|---|---|---|---|")
-    for i, r in enumerate(rows):
-        ch = change_pct(rows[i - 1], r) if i else ""
-        print(f"| {r['resolution']} | {1e3 * r['dt_s']:.3g} | {r['lifted_area_cm2']:.1f} | {r['gap_volume_cm3']:.1f} | "
-              f"{r['pull_force_n']:.2f} | {r['sealed_pockets']} | {r['pocket_pressure_pa'] / 1e3:.2f} | {ch} |")
+def table(blocks: list[tuple[str, list[dict]]], title: str) -> str:
+    lines = [f"**{title}**", "", "| integrator | resolution | step (ms) | lifted area (cm²) | gap volume (cm³) "
+             "| pull force (N) | sealed pockets | pocket pressure (kPa) | change (area / volume / force) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for integ, rows in blocks:
+        for i, r in enumerate(rows):
+            ch = change_pct(rows[i - 1], r) if i else ""
+            lines.append(f"| {integ} | {r['resolution']} | {1e3 * r['dt_s']:.3g} | {r['lifted_area_cm2']:.1f} | "
+                         f"{r['gap_volume_cm3']:.1f} | {r['pull_force_n']:.2f} | {r['sealed_pockets']} | "
+                         f"{r['pocket_pressure_pa'] / 1e3:.2f} | {ch} |")
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

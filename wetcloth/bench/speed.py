@@ -30,6 +30,9 @@ from .effects import effect_costs
 
 # Thesis table 4.2: points -> frames per second (C++ and Bullet, i7-3930K, 2013).
 THESIS_FPS = {100: 1720, 400: 500, 900: 210, 1600: 115, 2500: 64}
+# The project's targets for the default integrator, frames per second (target, stretch): real time at
+# the app's 900 points, the thesis's rate at 2500, interactive at 10,000.
+TARGET_FPS = {900: (60, 200), 2500: (64, 320), 10000: (15, 60)}
 
 FULL = dict(resolutions=[10, 20, 30, 40, 50, 100, 200], warmup_s=0.2, window_s=0.1, repeats=3, min_steps=5,
             max_wall_s=30.0)
@@ -81,6 +84,9 @@ def measure(scene: str, integrator: str, resolution: int, warmup_s: float, windo
         notes.append(f"{steps} steps per window instead of {target} (wall cap {max_wall_s:g} s)")
     sub, its = [], []
     results = []
+    solver = sim.solver
+    cost0 = dict(getattr(solver, "cost_s", {}) or {})
+    counts0 = {k: getattr(solver, k, None) for k in ("factorisations", "pcg_iterations")}
     try:
         for _ in range(repeats):
             t0 = time.perf_counter()
@@ -96,6 +102,12 @@ def measure(scene: str, integrator: str, resolution: int, warmup_s: float, windo
         return row, None
     s_per_step = statistics.median(results)
     s_per_sim_s = s_per_step / dt
+    timed = steps * len(results)
+    if cost0:  # where the integrator says a step's wall time went (newton), per step of the timed windows
+        row["cost_ms_per_step"] = {k: 1e3 * (v - cost0.get(k, 0.0)) / timed for k, v in solver.cost_s.items()}
+    for k, v0 in counts0.items():
+        if v0 is not None:
+            row[f"{k}_per_step"] = (getattr(solver, k) - v0) / timed
     row.update(
         status="ok" if sim.finite else "non-finite",
         steps_timed=steps, repeats=len(results), s_per_step=s_per_step, s_per_sim_s=s_per_sim_s,
@@ -187,8 +199,8 @@ def _progress(row: dict) -> str:
 
 
 def _tables(out: Output, rows: list[dict], effect_rows: list[dict], cfg: dict) -> None:
-    header = ["points", "integrator", "default", "dt (s)", "s / step", "frames / s", "x real time", "thesis frames / s",
-              "note"]
+    header = ["points", "integrator", "default", "dt (s)", "s / step", "frames / s", "target (stretch) frames / s",
+              "x real time", "thesis frames / s", "note"]
     body = []
     for r in rows:
         ok = r.get("status") in ("ok", "non-finite")
@@ -200,11 +212,13 @@ def _tables(out: Output, rows: list[dict], effect_rows: list[dict], cfg: dict) -
         sub = r.get("substeps_per_step")
         if ok and sub:
             note = f"{sub:.0f} substeps/step" + (f"; {note}" if note else "")
+        target = TARGET_FPS.get(r["n_points"]) if r["is_default"] else None
         body.append([r["n_points"], r["integrator"], r["is_default"], r.get("dt_s"), r.get("s_per_step") if ok else None,
-                     r.get("frames_per_s") if ok else None, r.get("realtime_factor") if ok else None,
-                     r.get("thesis_fps"), note])
+                     r.get("frames_per_s") if ok else None, f"{target[0]} ({target[1]})" if target else "",
+                     r.get("realtime_factor") if ok else None, r.get("thesis_fps"), note])
     out.table(f"Speed on `{rows[0]['scene'] if rows else ''}` (a frame is 1/60 s simulated; median of "
               f"{cfg['repeats']} windows after a {cfg['warmup_s']} s warm-up)", header, body)
+    _work_table(out, rows)
     if not effect_rows:
         return
     effects = list(dict.fromkeys(e["effect"] for e in effect_rows))
@@ -234,6 +248,30 @@ def _tables(out: Output, rows: list[dict], effect_rows: list[dict], cfg: dict) -
               "'in its own kernels': computed inside the integrator, counted in its own work)",
               header, body, note="Measured inside real steps, each effect's functions wrapped in a timer "
                                  "(about 1 µs per call); a call made inside another timed call counts with it.")
+
+
+def _work_table(out: Output, rows: list[dict]) -> None:
+    """An integrator's work per frame, where it reports it (newton): its iterations, factorisations and
+    conjugate-gradient iterations, the split of the frame's wall time, and how the cost grows with the
+    points (the exponent p of cost ~ points^p from the row before)."""
+    split = [r for r in rows if r.get("cost_ms_per_step") and r.get("status") == "ok"]
+    for name in dict.fromkeys(r["integrator"] for r in split):
+        mine = sorted((r for r in split if r["integrator"] == name), key=lambda r: r["n_points"])
+        parts = list(mine[0]["cost_ms_per_step"])
+        header = ["points", "iterations / frame", "factorisations / frame", "CG iterations / frame", "ms / frame",
+                  "growth exponent"] + [f"{p} (ms)" for p in parts]
+        body, prev = [], None
+        for r in mine:
+            frames = FRAME_S / r["dt_s"]  # steps per frame
+            growth = (math.log(r["s_per_step"] / prev["s_per_step"]) / math.log(r["n_points"] / prev["n_points"])
+                      if prev else None)
+            body.append([r["n_points"], (r.get("iterations_per_step") or 0) * frames,
+                         (r.get("factorisations_per_step") or 0) * frames, (r.get("pcg_iterations_per_step") or 0) * frames,
+                         1e3 * r["s_per_step"] * frames, growth]
+                        + [r["cost_ms_per_step"][p] * frames for p in parts])
+            prev = r
+        out.table(f"{name}: a frame's work (the timed windows' mean; the split is the integrator's own timers; the "
+                  "growth exponent p: cost ~ points^p from the row above)", header, body)
 
 
 def _plot(rows: list[dict], path) -> None:
