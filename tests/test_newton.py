@@ -38,7 +38,7 @@ def test_the_potentials_gradient_is_its_derivative():
     central difference of Phi (steps of 10 nm: a spring's energy is only C1 where it passes its rest
     length) matches grad Phi . delta within 1e-6 relative, in the default scene's pull (springs, damping, bending, gravity, adhesion, grip, the pocket's air and, along the
     object, kinetic friction in it)."""
-    sim, solver, x, status = _mid_step_solver()
+    sim, solver, x, status = _mid_step_solver(seconds=0.7)  # a step that starts with points sliding
     E, grad, _ = solver._potential(x)
     friction = solver._friction["pts"]
     assert solver._air is not None and len(friction) > 0  # the air and friction are in it

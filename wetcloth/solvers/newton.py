@@ -578,6 +578,8 @@ class NewtonEuler(Solver):
         converged = False
         while iterations < self.max_iterations:
             E, grad, air_h = self._potential(x)
+            if converged and self._friction_unresolved(grad, x):
+                converged = False  # a small step inside friction's stiff smoothing, not a solution
             if converged:
                 # Newton has converged for these sets: a point held tangentially that lifted off, or whose
                 # tangential reaction passed its cone, is set free (to slide with its normal force as its
@@ -617,11 +619,12 @@ class NewtonEuler(Solver):
             move = float(np.abs(trial - x).max())
             if self.trace is not None:
                 self.trace.append((iterations, alpha, move, E, phi, self.last_dofs))
-            x = trial
             # Converged when the full Newton step is below the tolerance (a line search that cut the step
-            # short has not converged, however small its move).
+            # short has not converged, however small its move), unless a sliding point crossed the edge of
+            # friction's smoothing: the step was sized by the other side's stiffness.
             newton_step = float(np.abs(p).max())
-            converged = newton_step < self.tol_m
+            converged = newton_step < self.tol_m and not self._crossed_smoothing(x, trial)
+            x = trial
             lifted = (status == NORMAL) & ~self._on_object(x)
             if lifted.any():  # a point held tangentially that lifted off is free at once
                 status[lifted] = FREE
@@ -673,6 +676,38 @@ class NewtonEuler(Solver):
         self.finish_positions(state)
         if len(self.pinned):
             self.store_pinch_forces(state, grad[self.pinned])
+
+    def _friction_unresolved(self, grad, x) -> bool:
+        """Whether a sliding point still sits inside friction's smoothing (slip under eps) while the other
+        forces along the object pass its full kinetic friction mu_k F_n: there the smoothed friction is so
+        stiff that Newton's step is tiny however far the point is from its solution, so a small step does
+        not mean convergence (it would hold a point that must slide)."""
+        fr = self._friction
+        if not len(fr["pts"]):
+            return False
+        pts, n = fr["pts"], fr["n"]
+        ut, y = self._slip(x)
+        inside = y < fr["eps"]
+        if not inside.any():
+            return False
+        g = grad[pts] - (grad[pts] * n).sum(axis=1)[:, None] * n
+        friction = (fr["mu_lam"] * _friction_f1(y, fr["eps"]) / np.maximum(y, 1e-300))[:, None] * ut
+        other = friction - g  # the other forces' tangential part: grad = friction's gradient - their force
+        return bool((inside & (np.sqrt((other * other).sum(axis=1)) > fr["mu_lam"] * (1 + 1e-9))).any())
+
+    def _slip(self, x):
+        """The friction points' slip over the step along the object, and its smoothing width eps."""
+        fr = self._friction
+        u = x[fr["pts"]] - self._xn[fr["pts"]]
+        ut = u - (u * fr["n"]).sum(axis=1)[:, None] * fr["n"]
+        return ut, np.sqrt((ut * ut).sum(axis=1))
+
+    def _crossed_smoothing(self, x, trial) -> bool:
+        """Whether a friction point's slip crossed the smoothing width eps between ``x`` and ``trial``."""
+        if not len(self._friction["pts"]):
+            return False
+        eps = self._friction["eps"]
+        return bool(((self._slip(x)[1] < eps) != (self._slip(trial)[1] < eps)).any())
 
     def _shed(self, status, x, load) -> bool:
         """Where Newton has converged, a moving point that left the object sheds its friction load (one way:
