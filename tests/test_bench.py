@@ -91,19 +91,21 @@ def test_extremes_quick_every_corner_finite(capsys):
 
 def test_accuracy_quick_reference_cache_and_first_order(capsys, tmp_path):
     """`bench accuracy --quick` on a tiny configuration: a convergence row, an error row per integrator
-    setting, a grid row; the implicit integrator's error shrinks with its step (backward Euler is first
-    order: 1/240 s beats 1/60 s); the references are cached, so a second run computes none; `--from`
+    setting, a grid row; newton's error, at its tightest tolerance, shrinks with its step (it is the
+    reference's own backward Euler, first order: 1/240 s beats 1/60 s; implicit Euler's differs from the
+    reference by its linearised contact at this size, under 0.1% at both steps); the references are cached, so a second run computes none; `--from`
     draws the same tables again from the saved lines without running anything."""
     cache = tmp_path / "cache"
     rc, out, err = cli(capsys, "bench", "accuracy", "--quick", "--json", "--cache", str(cache),
-                       "--integrators", "implicit", "--out", str(tmp_path / "run"))
+                       "--integrators", "newton", "--out", str(tmp_path / "run"))
     assert rc == 0, err
     rows = json_lines(out)
     conv = [r for r in rows if r["table"] == "convergence"]
     acc = [r for r in rows if r["table"] == "accuracy" and r["status"] == "ok"]
     grid = [r for r in rows if r["table"] == "grid"]
     assert len(conv) == 1 and acc and len(grid) == 1
-    err_at = {round(1 / r["dt_s"]): r["position_error_pct"] for r in acc}
+    tightest = min(r["newton_tolerance_m"] for r in acc)
+    err_at = {round(1 / r["dt_s"]): r["position_error_pct"] for r in acc if r["newton_tolerance_m"] == tightest}
     assert err_at[240] < err_at[60]
     for r in acc:
         assert math.isfinite(r["s_per_sim_s"]) and r["s_per_sim_s"] > 0
@@ -118,7 +120,7 @@ def test_accuracy_quick_reference_cache_and_first_order(capsys, tmp_path):
     assert len(files) == 4 and all(f.endswith(".npz") for f in files)  # reference, its check, coarse and fine grid
     assert "computing" in err
     rc, out, err = cli(capsys, "bench", "accuracy", "--quick", "--json", "--cache", str(cache),
-                       "--integrators", "implicit")
+                       "--integrators", "newton")
     assert rc == 0 and "computing" not in err
     assert sorted(p.name for p in cache.iterdir()) == files
 

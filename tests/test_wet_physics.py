@@ -337,15 +337,19 @@ def test_parameter_box_corners_stay_finite_and_bounded(wetness, air_cm3, height_
     _box_corner(10, wetness, air_cm3, height_m, integrator, speed_m_s=1.0, seconds=0.6)
 
 
-FINE_CORNERS = [(1.0, 0.0, 0.30), (1.0, 2000.0, 0.30), (1.0, 2000.0, 0.0), (0.0, 0.0, 0.30)]
+# In the quick suite every integrator runs the tallest pulls wet and dry; the most air squeezed flat runs
+# with the default integrator only: settling a 2000 cm^3 dome at 50 x 50 before t = 0 takes about two
+# minutes whatever integrator follows, so the other integrators' runs of it are in the slow box below.
+FINE_CORNERS = [(1.0, 0.0, 0.30), (0.0, 0.0, 0.30)]
+FINE_CORNERS_DEFAULT_ONLY = [(1.0, 2000.0, 0.0)]
 # Symplectic Euler's step follows the stiffness by construction (the explicit bound), and 50 x 50 costs
-# it tens of thousands of substeps: in the quick suite it runs the two wet extremes, full vacuum
-# pulled tall and the most air squeezed flat; the slow box below runs it at every corner.
-SYMPLECTIC_FINE = {(1.0, 0.0, 0.30), (1.0, 2000.0, 0.0)}
+# it tens of thousands of substeps: in the quick suite it runs the wet extreme, full vacuum pulled tall.
+SYMPLECTIC_FINE = {(1.0, 0.0, 0.30)}
 
 
 @pytest.mark.parametrize("wetness,air_cm3,height_m,integrator",
-                         [(*c, i) for c in FINE_CORNERS for i in INTEGRATORS if i != "symplectic" or c in SYMPLECTIC_FINE])
+                         [(*c, i) for c in FINE_CORNERS for i in INTEGRATORS if i != "symplectic" or c in SYMPLECTIC_FINE]
+                         + [(*c, "newton") for c in FINE_CORNERS_DEFAULT_ONLY])
 def test_parameter_box_at_the_finest_grid(wetness, air_cm3, height_m, integrator):
     """Stability at the finest grid (50 x 50, the thesis's 2500 points): the harshest corners (the
     tallest pull wet and dry, the most trapped air squeezed flat) stay finite and bounded while
