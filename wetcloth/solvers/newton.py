@@ -344,11 +344,6 @@ class NewtonEuler(Solver):
         A = sp.csc_matrix((vals, cols, rowptr), shape=(n_red, n_red))  # symmetric: its CSR is its CSC
         rhs = np.empty(n_red)
         kernels.reduce(-grad, dof, ndof, frame, rhs)
-        # The unbalanced force on the moving coordinates, as the distance it would carry each point's mass
-        # in a step: the convergence test's second half (a stiff friction or contact makes small moves
-        # of a step that is far from balanced).
-        m_dof = np.repeat(self.mass, 3)[np.repeat(ndof > 0, 3) & (np.tile(np.arange(3), self.N) < np.repeat(ndof, 3))]
-        self._residual_m = float((np.abs(rhs) * (self._h * self._h) / m_dof).max()) if n_red else 0.0
         # Each sealed pocket's Boyle term, rank one in reduced coordinates: s_k u_k u_k^T.
         U, s_k = np.zeros((n_red, 0)), np.zeros(0)
         if stiff is not None and stiff.any():
@@ -575,10 +570,10 @@ class NewtonEuler(Solver):
         self._setup_friction(load, mu)
         mu_s = m.friction_static
         iterations = rounds = failures = 0
-        converged = False
+        converged = small_step = False  # small_step: converged by the step's size (not stalled)
         while iterations < self.max_iterations:
             E, grad, air_h = self._potential(x)
-            if converged and self._friction_unresolved(grad, x):
+            if converged and small_step and self._friction_unresolved(grad, x):
                 converged = False  # a small step inside friction's stiff smoothing, not a solution
             if converged:
                 # Newton has converged for these sets: a point held tangentially that lifted off, or whose
@@ -599,7 +594,7 @@ class NewtonEuler(Solver):
             if not slope < 0.0:
                 # No descent left: converged to round-off, or (a direction that climbs) a failure.
                 failures += int(slope > 1e-14 * max(1.0, abs(E)))
-                converged = True
+                converged, small_step = True, False
                 continue
             alpha, accepted = 1.0, False
             for _ in range(MAX_HALVINGS):
@@ -614,7 +609,7 @@ class NewtonEuler(Solver):
                 alpha *= 0.5
             if not accepted:
                 failures += 1
-                converged = True
+                converged, small_step = True, False
                 continue
             move = float(np.abs(trial - x).max())
             if self.trace is not None:
@@ -623,7 +618,7 @@ class NewtonEuler(Solver):
             # short has not converged, however small its move), unless a sliding point crossed the edge of
             # friction's smoothing: the step was sized by the other side's stiffness.
             newton_step = float(np.abs(p).max())
-            converged = newton_step < self.tol_m and not self._crossed_smoothing(x, trial)
+            converged = small_step = newton_step < self.tol_m and not self._crossed_smoothing(x, trial)
             x = trial
             lifted = (status == NORMAL) & ~self._on_object(x)
             if lifted.any():  # a point held tangentially that lifted off is free at once
@@ -693,7 +688,8 @@ class NewtonEuler(Solver):
         g = grad[pts] - (grad[pts] * n).sum(axis=1)[:, None] * n
         friction = (fr["mu_lam"] * _friction_f1(y, fr["eps"]) / np.maximum(y, 1e-300))[:, None] * ut
         other = friction - g  # the other forces' tangential part: grad = friction's gradient - their force
-        return bool((inside & (np.sqrt((other * other).sum(axis=1)) > fr["mu_lam"] * (1 + 1e-9))).any())
+        # (a slack of 1e-3: a line search on the potential cannot resolve the balance much finer)
+        return bool((inside & (np.sqrt((other * other).sum(axis=1)) > fr["mu_lam"] * (1 + 1e-3))).any())
 
     def _slip(self, x):
         """The friction points' slip over the step along the object, and its smoothing width eps."""
