@@ -164,3 +164,21 @@ def test_every_shipped_scene_is_stable_with_default_settings(scene, integrator):
     if sim.model.has("contact"):
         assert float(sim.model.collider.query(sim.state.x)[0].min()) > -1e-3
     assert s["max_height_m"] < 1.0
+
+
+@pytest.mark.parametrize("integrator", ["newton", "xpbd", "implicit"])
+def test_a_pinch_lowered_onto_the_table_lets_the_heap_go(integrator):
+    """A fingertip lowered to the object's surface has put the cloth down: the soaked cloth pulled 10 cm
+    up, held, then lowered onto the table, lies there in a heap, and the pull force at pinch height 0
+    is within the cloth's weight (the fingertip neither holds it against the table nor pushes it into
+    it); no point is inside the table by more than a millimetre."""
+    sim = make_sim("real_one_pinch_400cm3", cloth__resolution=12, pull__height_m=0.10, pull__speed_m_s=0.2,
+                   solver__integrator=integrator)
+    sim.advance(1.0, record=False)
+    assert observables.pull_force_n(sim.model, sim.state) > 0.0  # it was carrying the cloth
+    sim.control.pull_height_m = np.zeros_like(np.asarray(sim.control.pull_height_m, float))
+    sim.advance(1.0, record=False)
+    assert sim.finite and sim.state.pinch_height_m.max() == 0.0
+    weight_n = float(sim.model.mass_kg.sum()) * G
+    assert abs(observables.pull_force_n(sim.model, sim.state)) <= weight_n
+    assert observables.heights_m(sim.model, sim.state).min() > -1e-3

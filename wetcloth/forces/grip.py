@@ -20,7 +20,8 @@ Linear in x with the constant stiffness sum_q k_q w_q w_q^T (rank one per
 group and axis): implicit Euler applies it matrix-free, the newton integrator
 assembles it in its matrix, xpbd projects one compliant constraint per group, and
 the explicit integrator counts it in its stable step. The groups' forces, summed
-per pinch, are part of the pull.
+per pinch, are part of the pull. A fingertip at the object's surface lets go (its k
+is 0 until it is lifted again, :meth:`Grip.release_at_surface`).
 """
 
 import numpy as np
@@ -47,10 +48,37 @@ class Grip:
         # (Q, N) the means as one sparse product.
         self._W = sp.csr_matrix((self.weight, (self.owner, self.points)), shape=(self.n_groups, self.n_points))
         self.base = self.means(np.asarray(model.x_start))
-        self.entry_k = self.k[self.owner]  # (G,) each entry's group stiffness
-        self._kw = self.entry_k * self.weight  # (G,) k_q w_i
+        self.k_n_m = self.k.copy()  # (Q,) each group's stiffness while it holds the cloth
+        # A fingertip lowered to the object's surface lets the cloth go (release_at_surface); a plate is
+        # bonded to the cloth and holds it at any height.
+        self.releases = model.scene["pull"]["grip"] == "fingertip"
+        self.surface_m = float(model.touch_gap_m)
+        self.held = np.ones(self.n_groups, bool)
+        self._stiffness_changed()
         size = np.bincount(self.owner, minlength=self.n_groups)
         self.shared = size[self.owner] > 1  # (G,) entries whose group holds several points (a fingertip)
+
+    def _stiffness_changed(self) -> None:
+        self.entry_k = self.k[self.owner]  # (G,) each entry's group stiffness
+        self._kw = self.entry_k * self.weight  # (G,) k_q w_i
+
+    def release_at_surface(self, x: np.ndarray, height_now_m: np.ndarray, height_next_m: np.ndarray) -> None:
+        """A fingertip whose pinch ends the step at the object's surface (no higher than the contact's
+        touch gap) has put the cloth down: its spring lets go (k = 0), so it neither holds the cloth
+        against the object nor reads a push into it, and the object carries the cloth. Lifted off the
+        surface again it grips the cloth where it lies: its target starts from the mean of ``x`` (the
+        positions at the step's start) at the pinch's height there, ``height_now_m``."""
+        if not self.releases:
+            return
+        held = np.asarray(height_next_m, float)[self.pinch] > self.surface_m
+        if (held == self.held).all():
+            return
+        regrip = held & ~self.held
+        if regrip.any():
+            self.base[regrip] = self.means(x)[regrip] - self.lifts(height_now_m)[regrip, None] * self.dirs[regrip]
+        self.held = held
+        self.k = np.where(held, self.k_n_m, 0.0)
+        self._stiffness_changed()
 
     def _scatter(self, values: np.ndarray) -> np.ndarray:
         """(N, ...) the entries' ``values`` at their points, zero elsewhere."""

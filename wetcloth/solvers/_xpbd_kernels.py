@@ -324,6 +324,10 @@ if AVAILABLE:
                         for c in range(3):
                             g_sum[g_owner[e], c] += g_w[e] * x[gp[e], c]
                     for o in range(g_base.shape[0]):
+                        if g_k[o] <= 0.0:  # a released fingertip is no constraint
+                            for c in range(3):
+                                g_sum[o, c] = 0.0
+                            continue
                         lift = pinch_height[g_pinch[o]] - g_start[o]
                         alpha = 1.0 / (g_k[o] * h * h)
                         for c in range(3):

@@ -47,6 +47,9 @@ class Solver:
         self.forces.gravity_m_s2 = np.asarray(self.model.gravity_m_s2, float) + np.asarray(
             getattr(control, "body_acceleration_m_s2", np.zeros(3)), float)
         self.applied_air_work_j = 0.0  # the step's integrator adds the work of the pressure force it applies
+        if self.forces.grip is not None and self.contact:
+            self.forces.grip.release_at_surface(state_out.x, state_out.pinch_height_m,
+                                                self.pinch_heights_after(state_out, control, dt, state_out.t_s))
         self._step(state_out, control, dt)
         state_out.t_s += dt
         state_out.steps += 1
@@ -80,12 +83,17 @@ class Solver:
         state.pressure_force_work_j += self.applied_air_work_j
 
     # -- shared pieces -----------------------------------------------------------
-    def advance_pinches(self, state, control, dt_s: float, t_s: float) -> np.ndarray:
-        """Move every pinch towards its target height at the bounded speed; return the pinned points' targets."""
+    def pinch_heights_after(self, state, control, dt_s: float, t_s: float) -> np.ndarray:
+        """Each pinch's height after a step of ``dt_s`` from ``t_s``: towards its target at the bounded speed."""
         if len(state.pinch_height_m) and t_s + dt_s > self.model.pull_delay_s:
             move = control.pull_speed_m_s * dt_s
             gap = control.pull_height_m - state.pinch_height_m
-            state.pinch_height_m = state.pinch_height_m + np.clip(gap, -move, move)
+            return state.pinch_height_m + np.clip(gap, -move, move)
+        return state.pinch_height_m
+
+    def advance_pinches(self, state, control, dt_s: float, t_s: float) -> np.ndarray:
+        """Move every pinch towards its target height at the bounded speed; return the pinned points' targets."""
+        state.pinch_height_m = self.pinch_heights_after(state, control, dt_s, t_s)
         lift = np.append(state.pinch_height_m, 0.0) - self.pinch_start
         return self.pinned_base + lift[self.pinned_owner][:, None] * self.pinned_dir
 

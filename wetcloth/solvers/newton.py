@@ -159,15 +159,17 @@ class NewtonEuler(Solver):
         matrix and each grip group; and each term's block slots in it (built once)."""
         N = self.N
         br, bc, bv = self.bend
-        gr, gc, gv = [], [], []
+        gr, gc, gv, gq = [], [], [], []
         for q in range(len(self.grip_k)):
             pts = self.grip_pts[self.grip_start[q]:self.grip_start[q + 1]]
             w = self.grip_w[self.grip_start[q]:self.grip_start[q + 1]]
             a, b = np.meshgrid(np.arange(len(pts)), np.arange(len(pts)), indexing="ij")
-            gr.append(pts[a.ravel()]), gc.append(pts[b.ravel()]), gv.append(self.grip_k[q] * w[a.ravel()] * w[b.ravel()])
+            gr.append(pts[a.ravel()]), gc.append(pts[b.ravel()]), gv.append(w[a.ravel()] * w[b.ravel()])
+            gq.append(np.full(a.size, q, np.int64))
         grip_r = np.concatenate(gr) if gr else np.zeros(0, np.int64)
         grip_c = np.concatenate(gc) if gc else np.zeros(0, np.int64)
-        self.grip_val = np.concatenate(gv) if gv else np.zeros(0)
+        self._grip_ww = np.concatenate(gv) if gv else np.zeros(0)  # w_i w_j of each entry, times k_q when used
+        self._grip_group = np.concatenate(gq) if gq else np.zeros(0, np.int64)
         rows = np.concatenate([np.arange(N), self.si, self.sj, br, grip_r])
         cols = np.concatenate([np.arange(N), self.sj, self.si, bc, grip_c])
         P = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(N, N))
@@ -191,6 +193,11 @@ class NewtonEuler(Solver):
         self._grip_slot = slot(grip_r, grip_c)
 
     # -- the potential ------------------------------------------------------------------------
+    def _grip_values(self) -> np.ndarray:
+        """The grip's Hessian entries k_q w_i w_j at the groups' stiffness now (a released fingertip's is 0)."""
+        grip = self.forces.grip
+        return self._grip_ww * grip.k[self._grip_group] if grip is not None else self._grip_ww
+
     def _air_terms(self, x, want_grad):
         """The air's energy at x, its gradient (N, 3) and what the Hessian needs of it: per pocket
         Boyle's stiffness, the gradient pairs (for Woodbury) and the rim's stiffness per point.
@@ -339,7 +346,7 @@ class NewtonEuler(Solver):
                                                * uhat[:, :, None] * uhat[:, None, :])
             diag[pts] += H
         H = kernels.block_values(len(self._indices), self._diag_slot, diag, self.si, self.sj, self._spring_slots,
-                                 self.blocks, self._bend_slot, self.bend[2], self._grip_slot, self.grip_val)
+                                 self.blocks, self._bend_slot, self.bend[2], self._grip_slot, self._grip_values())
         rowptr, cols, vals = kernels.reduced_csr(self._indptr, self._indices, H, dof, ndof, frame, n_red)
         A = sp.csc_matrix((vals, cols, rowptr), shape=(n_red, n_red))  # symmetric: its CSR is its CSC
         rhs = np.empty(n_red)

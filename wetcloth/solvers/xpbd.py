@@ -307,12 +307,13 @@ class SmallStepsXPBD(Solver):
                     self._bending_pass(x, h, fc)
                 if grip is not None:  # one compliant constraint per group on its mean, multipliers accumulated
                     gp, gw, own = grip.points, grip.weight, grip.owner
-                    alpha = (1.0 / (grip.k * h * h))[:, None]
+                    held = (grip.k > 0.0)[:, None]  # a released fingertip (k = 0) is no constraint
+                    alpha = 1.0 / (np.where(held[:, 0], grip.k, 1.0) * h * h)[:, None]
                     if it == 0:
                         lam_grip = np.zeros((grip.n_groups, 3))
                         den = np.bincount(own, weights=gw * gw * self.inv_mass[gp], minlength=grip.n_groups)
                     C = grip.means(x) - grip.targets(state.pinch_height_m)
-                    dl = -(C + alpha * lam_grip) / (den[:, None] + alpha)
+                    dl = np.where(held, -(C + alpha * lam_grip) / (den[:, None] + alpha), 0.0)
                     lam_grip += dl
                     x[gp] += (self.inv_mass[gp] * gw)[:, None] * dl[own]  # the groups are disjoint
                 if air is not None and M:
