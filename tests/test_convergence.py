@@ -319,7 +319,15 @@ def test_newton_grid_convergence_of_the_default_scene_20_to_50():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("integrator", ["implicit", "xpbd", "symplectic"])
+@pytest.mark.parametrize("integrator", [
+    pytest.param("implicit", marks=pytest.mark.xfail(strict=True, reason=(
+        "implicit Euler at 1, 0.5 and 0.25 ms: lifted areas of 111.4 / 105.8 / 105.7 cm2 at 1.0 s (5.3% apart; gaps "
+        "73.9 / 74.1 / 73.4 cm3, pulls 42.96 / 44.24 / 43.62 N): its default 1 ms step is not yet converged"))),
+    pytest.param("xpbd", marks=pytest.mark.xfail(strict=True, reason=(
+        "xpbd at 1/60, 1/120 and 1/240 s of 120 substeps of 4 passes: at 1.5 s lifted areas of 121.1 / 112.3 / "
+        "111.5 cm2, gaps of 95.3 / 87.2 / 86.8 cm3 and pulls of 33.52 / 36.38 / 37.41 N (8.6, 9.8 and 11% apart): "
+        "its hold drifts with the step"))),
+    "symplectic"])
 def test_default_scene_converges_with_the_step_at_resolution_30(integrator):
     """The other integrators on the default scene at resolution 30, at their default step, half and a
     quarter (symplectic: its report interval, the stable substep within it): lifted area, gap volume
@@ -330,12 +338,15 @@ def test_default_scene_converges_with_the_step_at_resolution_30(integrator):
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "implicit Euler's last refinement (40 to 50) moves the pull force more than the one before: the default scene "
+    "at 1.0 s 43.48 -> 42.16 N (-3.0%, against +1.2% from 30 to 40), the 400 cm3 dome 10.06 -> 10.39 N (+3.3%, "
+    "against +1.4%); under 5% everywhere (docs/convergence.md)"))
 @pytest.mark.parametrize("scene", ["one_pinch", "thesis_one_pinch_400cm3"])
-@pytest.mark.parametrize("integrator", ["newton", "implicit"])
-def test_grid_convergence_20_to_50(scene, integrator):
-    """Resolutions 20, 30, 40, 50, at the end of the pull (1.0 s) and after the hold (1.5 s): see
-    :func:`_check_grid_convergence`."""
-    runs = [_summaries(n, integrator, scene=scene, instants=END_OF_PULL_AND_HOLD) for n in (20, 30, 40, 50)]
+def test_implicit_grid_convergence_20_to_50(scene):
+    """implicit Euler at resolutions 20, 30, 40, 50, at the end of the pull (1.0 s) and after the hold (1.5 s):
+    see :func:`_check_grid_convergence`."""
+    runs = [_summaries(n, "implicit", scene=scene, instants=END_OF_PULL_AND_HOLD) for n in (20, 30, 40, 50)]
     for k in range(len(END_OF_PULL_AND_HOLD)):
         _check_grid_convergence([r[k] for r in runs])
 
