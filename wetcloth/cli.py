@@ -11,7 +11,6 @@ import io
 import json
 import math
 import sys
-import warnings
 import time
 
 import numpy as np
@@ -20,7 +19,7 @@ from .bench import add_parser as add_bench_parser
 from .files import atomic_write, csv_text, writable_folder
 from .model import build_model
 from .record import add_parser as add_record_parser
-from .scene import SceneError, SceneWarning, describe_keys, list_scenes, load_scene
+from .scene import SceneError, describe_keys, list_scenes, load_scene, print_scene_warnings_as_lines
 from .simulation import Simulation
 
 
@@ -125,22 +124,8 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _show_scene_warnings() -> None:
-    """A scene's warning (wetcloth.scene.SceneWarning) prints as one line, once, like the errors."""
-    shown = warnings.showwarning
-
-    def show(message, category, filename, lineno, file=None, line=None):
-        if issubclass(category, SceneWarning):
-            print(f"wetcloth: warning: {message}", file=sys.stderr)
-        else:
-            shown(message, category, filename, lineno, file, line)
-
-    warnings.showwarning = show
-    warnings.simplefilter("once", SceneWarning)
-
-
 def main(argv: list[str] | None = None) -> int:
-    _show_scene_warnings()
+    print_scene_warnings_as_lines()
     try:
         argv = sys.argv[1:] if argv is None else list(argv)
         args = parser().parse_args(argv)

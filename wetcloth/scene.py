@@ -39,6 +39,24 @@ class SceneWarning(UserWarning):
     as one line)."""
 
 
+def print_scene_warnings_as_lines() -> None:
+    """A scene's warning prints as one line on stderr, ``wetcloth: warning: ...``, once, like the errors
+    (the command line and its worker processes install this)."""
+    import sys
+    import warnings
+
+    shown = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, SceneWarning):
+            print(f"wetcloth: warning: {message}", file=sys.stderr)
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = show
+    warnings.simplefilter("once", SceneWarning)
+
+
 @dataclass(frozen=True)
 class Key:
     """One scene key: its type, default, allowed range and meaning."""

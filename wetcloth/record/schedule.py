@@ -11,6 +11,7 @@ import signal
 import time
 from typing import Callable
 
+from ..scene import print_scene_warnings_as_lines
 from .jobs import Job, RecordError
 from .variant import Result, run_job
 
@@ -41,6 +42,7 @@ _WORKER: dict = {}
 def _init_worker(queue) -> None:
     # Ctrl-C reaches the whole process group; the parent handles it and ends the workers.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    print_scene_warnings_as_lines()  # a scene's warnings as the command line prints them, once per worker
     _WORKER["queue"] = queue
 
 
