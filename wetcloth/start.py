@@ -13,6 +13,8 @@ pinches hold the cloth where it settled, and the run starts at rest.
 
 from __future__ import annotations
 
+import copy
+import json
 import warnings
 
 import numpy as np
@@ -24,6 +26,22 @@ from .scene import SceneWarning
 SETTLE_STEP_S = 0.05
 SETTLE_MOVE_M = 1e-5  # settled: a step of SETTLE_STEP_S moves no point further than this
 SETTLE_MAX_STEPS = 200
+# The last few settles, by what they depend on (:func:`_settle_key`): runs that differ only in the pull or
+# the integrator (a parameter sweep, the extremes' corners) settle once. A settle at 50 x 50 takes minutes.
+_SETTLED: dict[str, tuple[np.ndarray, object]] = {}
+_SETTLED_KEEP = 4
+
+
+def _settle_key(scene: dict) -> str:
+    """What the settle depends on: the scene less the pull's motion and the integrator's knobs (the
+    settle holds the pinches where they start and solves with newton, to its own tolerance)."""
+    s = copy.deepcopy(scene)
+    for k in ("height_m", "speed_m_s", "delay_s"):
+        s.get("pull", {}).pop(k, None)
+    solver = s.get("solver", {})
+    s["solver"] = {"newton_max_iterations": solver.get("newton_max_iterations"),  # the settle's own tolerance
+                   "newton_tolerance_m": min(float(solver.get("newton_tolerance_m", 1.0)), 0.1 * SETTLE_MOVE_M)}
+    return json.dumps(s, sort_keys=True, default=str)
 
 
 def settled(model: Model) -> tuple[Model, "object"]:
@@ -31,6 +49,19 @@ def settled(model: Model) -> tuple[Model, "object"]:
     state = model.initial_state()
     if model.initial_air_m3 <= 0 or not model.has("air") or not state.pocket_sealed.any():
         return model, state
+    key = _settle_key(model.scene)
+    if key in _SETTLED:
+        x, state = _SETTLED[key]
+        return build_model(model.scene, x_start=x), copy.deepcopy(state)
+    model, state = _settle(model, state)
+    while len(_SETTLED) >= _SETTLED_KEEP:
+        _SETTLED.pop(next(iter(_SETTLED)))
+    _SETTLED[key] = (state.x.copy(), copy.deepcopy(state))
+    return model, state
+
+
+def _settle(model: Model, state) -> tuple[Model, "object"]:
+    """Backward Euler steps from ``state`` until the cloth is at rest over its air (module doc)."""
     from .solvers.newton import NewtonEuler
 
     solver = NewtonEuler(model)
