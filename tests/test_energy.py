@@ -143,7 +143,7 @@ def test_energy_audit_of_a_pulled_and_held_tent(resolution, integrator):
     "symplectic Euler's rim chatters on the ramp of the rim's share (air.rim_opening_m = 0.5 mm): its rim points "
     "move at up to 0.33 m/s at resolution 12 and 0.45 m/s at 20 through the hold, while its energy audit agrees "
     "(the air does no work it should not); with a 1 mm opening they stay under 0.18 and 0.17 m/s, but that "
-    "opening changes the default scene's lifted area by 12% (docs/model.md)")))])
+    "opening changes the default scene's lifted area at resolution 30 by 4%, 117.7 against 113.4 cm2 (docs/model.md)")))])
 def test_a_held_tents_rim_is_at_rest(resolution, integrator):
     """A held tent is at rest: no rim point (on the object, next to a sealed pocket) moves faster than
     0.2 m/s over the hold (1.05 to 1.35 s) of the default scene."""
