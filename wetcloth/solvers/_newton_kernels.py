@@ -15,6 +15,23 @@ _jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
+def _spring_state(x, xn, i, j, rest_s, k_s, ratio):
+    """Spring (i, j) at ``x``: its vector d = x_j - x_i, its length, its length at the step's start ``xn``,
+    its stretch and its stiffness (k in tension, ratio k in compression)."""
+    d0 = x[j, 0] - x[i, 0]
+    d1 = x[j, 1] - x[i, 1]
+    d2 = x[j, 2] - x[i, 2]
+    l = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    e0 = xn[j, 0] - xn[i, 0]
+    e1 = xn[j, 1] - xn[i, 1]
+    e2 = xn[j, 2] - xn[i, 2]
+    ln = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    stretch = l - rest_s
+    ks = k_s if stretch > 0.0 else ratio * k_s
+    return d0, d1, d2, l, ln, stretch, ks
+
+
+@_jit
 def springs(x, xn, si, sj, rest, k, c, ratio, h, grad, blocks, want_blocks):
     """Energy of the springs and their damping's dissipation potential at ``x``; adds the gradient to
     ``grad`` and, if ``want_blocks``, writes each spring's projected Hessian block into ``blocks``.
@@ -28,16 +45,7 @@ def springs(x, xn, si, sj, rest, k, c, ratio, h, grad, blocks, want_blocks):
     for s in range(si.shape[0]):
         i = si[s]
         j = sj[s]
-        d0 = x[j, 0] - x[i, 0]
-        d1 = x[j, 1] - x[i, 1]
-        d2 = x[j, 2] - x[i, 2]
-        l = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        e0 = xn[j, 0] - xn[i, 0]
-        e1 = xn[j, 1] - xn[i, 1]
-        e2 = xn[j, 2] - xn[i, 2]
-        ln = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-        stretch = l - rest[s]
-        ks = k[s] if stretch > 0.0 else ratio * k[s]
+        d0, d1, d2, l, ln, stretch, ks = _spring_state(x, xn, i, j, rest[s], k[s], ratio)
         cs = c[s] / h
         E += 0.5 * ks * stretch * stretch + 0.5 * cs * (l - ln) * (l - ln)
         f = ks * stretch + cs * (l - ln)
@@ -68,16 +76,7 @@ def springs_energy(x, xn, si, sj, rest, k, c, ratio, h):
     for s in range(si.shape[0]):
         i = si[s]
         j = sj[s]
-        d0 = x[j, 0] - x[i, 0]
-        d1 = x[j, 1] - x[i, 1]
-        d2 = x[j, 2] - x[i, 2]
-        l = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        e0 = xn[j, 0] - xn[i, 0]
-        e1 = xn[j, 1] - xn[i, 1]
-        e2 = xn[j, 2] - xn[i, 2]
-        ln = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-        stretch = l - rest[s]
-        ks = k[s] if stretch > 0.0 else ratio * k[s]
+        d0, d1, d2, l, ln, stretch, ks = _spring_state(x, xn, i, j, rest[s], k[s], ratio)
         E += 0.5 * ks * stretch * stretch + 0.5 * (c[s] / h) * (l - ln) * (l - ln)
     return E
 

@@ -130,10 +130,9 @@ class NewtonEuler(Solver):
             self.grip_pts = np.ascontiguousarray(grip.points[order])
             self.grip_w = np.ascontiguousarray(grip.weight[order])
             self.grip_start = np.searchsorted(grip.owner[order], np.arange(grip.n_groups + 1)).astype(np.int64)
-            self.grip_k = np.asarray(grip.k, float)
         else:
             self.grip_pts, self.grip_w = np.zeros(0, np.int64), np.zeros(0)
-            self.grip_start, self.grip_k = np.zeros(1, np.int64), np.zeros(0)
+            self.grip_start = np.zeros(1, np.int64)
         self._build_pattern()
         self.adh_t = (m.adhesion_pa * np.asarray(m.area_m2) if m.has("adhesion") else np.zeros(self.N))
         self.clamp = np.asarray(self.forces.film_clamp_n, float)
@@ -160,7 +159,7 @@ class NewtonEuler(Solver):
         N = self.N
         br, bc, bv = self.bend
         gr, gc, gv, gq = [], [], [], []
-        for q in range(len(self.grip_k)):
+        for q in range(len(self.grip_start) - 1):
             pts = self.grip_pts[self.grip_start[q]:self.grip_start[q + 1]]
             w = self.grip_w[self.grip_start[q]:self.grip_start[q + 1]]
             a, b = np.meshgrid(np.arange(len(pts)), np.arange(len(pts)), indexing="ij")
@@ -264,7 +263,7 @@ class NewtonEuler(Solver):
             if want_grad:
                 grad[grip.points] -= (grip.weight * grip.k[grip.owner])[:, None] * r[grip.owner]
         if self.contact:
-            g = self._d0 + ((x - self._xn) * self._n0).sum(axis=1)
+            g = self._gap(x)
             if self.adh_t.any():
                 delta = m.capillary_range_m
                 gc = np.clip(g, None, delta)
@@ -281,13 +280,10 @@ class NewtonEuler(Solver):
             grad += air_g
         fr = self._friction
         if fr is not None and len(fr["pts"]):
-            u = x[fr["pts"]] - self._xn[fr["pts"]]
-            ut = u - (u * fr["n"]).sum(axis=1)[:, None] * fr["n"]
-            y = np.sqrt((ut * ut).sum(axis=1))
+            ut, y = self._slip(x)
             E += float((fr["mu_lam"] * _friction_f0(y, fr["eps"])).sum())
             if want_grad:
-                f1 = _friction_f1(y, fr["eps"])
-                grad[fr["pts"]] += (fr["mu_lam"] * f1 / np.maximum(y, 1e-300))[:, None] * ut * (y > 0)[:, None]
+                grad[fr["pts"]] += self._friction_grad(ut, y)
         if want_grad:
             return E, grad, air_h
         return E
@@ -330,11 +326,8 @@ class NewtonEuler(Solver):
                 diag[pts] += rim_k[pts, None, None] * nn[:, :, None] * nn[:, None, :]
         fr = self._friction
         if fr is not None and len(fr["pts"]):
-            pts = fr["pts"]
-            u = x[pts] - self._xn[pts]
-            nrm = fr["n"]
-            ut = u - (u * nrm).sum(axis=1)[:, None] * nrm
-            y = np.sqrt((ut * ut).sum(axis=1))
+            pts, nrm = fr["pts"], fr["n"]
+            ut, y = self._slip(x)
             eps = fr["eps"]
             f1 = _friction_f1(y, eps)
             df1 = np.where(y < eps, 2.0 / eps - 2.0 * y / (eps * eps), 0.0)
@@ -470,7 +463,7 @@ class NewtonEuler(Solver):
         """Free points that the step carried into the object go onto its (linearised) surface."""
         if not self.contact:
             return np.zeros(self.N, bool)
-        g = self._d0 + ((x - self._xn) * self._n0).sum(axis=1)
+        g = self._gap(x)
         hit = ((status == FREE) | (status == NORMAL)) & self._finite & (g < 0.0)
         if hit.any():
             x[hit] -= g[hit, None] * self._n0[hit]
@@ -488,10 +481,13 @@ class NewtonEuler(Solver):
         out[pressed & (status == NORMAL)] = STUCK
         return out
 
+    def _gap(self, x):
+        """Each point's gap over the object's surface, linearised at the step's start (its tangent plane)."""
+        return self._d0 + ((x - self._xn) * self._n0).sum(axis=1)
+
     def _on_object(self, x):
         """Which points lie on the object's (linearised) surface."""
-        g = self._d0 + ((x - self._xn) * self._n0).sum(axis=1)
-        return self._finite & (g <= 1e-12)
+        return self._finite & (self._gap(x) <= 1e-12)
 
     def _setup_friction(self, load_n, mu):
         """Kinetic friction on the moving points with a normal load (lagged from the last step, shed by a
@@ -660,10 +656,7 @@ class NewtonEuler(Solver):
             ft_now[fixed] = np.sqrt((ft * ft).sum(axis=1))
         fr = self._friction
         if len(fr["pts"]):
-            u = x[fr["pts"]] - xn[fr["pts"]]
-            ut = u - (u * fr["n"]).sum(axis=1)[:, None] * fr["n"]
-            y = np.sqrt((ut * ut).sum(axis=1))
-            ft_now[fr["pts"]] = fr["mu_lam"] * _friction_f1(y, fr["eps"])
+            ft_now[fr["pts"]] = fr["mu_lam"] * _friction_f1(self._slip(x)[1], fr["eps"])
             fn_now[fr["pts"]] = load[fr["pts"]]
         stuck_now = on_now & (speed_t < STICK_SPEED_M_S)
         if stuck_now.any():
@@ -693,17 +686,21 @@ class NewtonEuler(Solver):
         if not inside.any():
             return False
         g = grad[pts] - (grad[pts] * n).sum(axis=1)[:, None] * n
-        friction = (fr["mu_lam"] * _friction_f1(y, fr["eps"]) / np.maximum(y, 1e-300))[:, None] * ut
-        other = friction - g  # the other forces' tangential part: grad = friction's gradient - their force
+        other = self._friction_grad(ut, y) - g  # the other forces' tangential part: grad = friction's gradient - their force
         # (a slack of 1e-3: a line search on the potential cannot resolve the balance much finer)
         return bool((inside & (np.sqrt((other * other).sum(axis=1)) > fr["mu_lam"] * (1 + 1e-3))).any())
 
     def _slip(self, x):
-        """The friction points' slip over the step along the object, and its smoothing width eps."""
+        """The friction points' slip over the step along the object (k, 3), and its length (k,)."""
         fr = self._friction
         u = x[fr["pts"]] - self._xn[fr["pts"]]
         ut = u - (u * fr["n"]).sum(axis=1)[:, None] * fr["n"]
         return ut, np.sqrt((ut * ut).sum(axis=1))
+
+    def _friction_grad(self, ut, y):
+        """Kinetic friction's gradient at the friction points, mu_k F_n f1(|u_t|) u_t / |u_t| (zero at no slip)."""
+        fr = self._friction
+        return (fr["mu_lam"] * _friction_f1(y, fr["eps"]) / np.maximum(y, 1e-300) * (y > 0))[:, None] * ut
 
     def _crossed_smoothing(self, x, trial) -> bool:
         """Whether a friction point's slip crossed the smoothing width eps between ``x`` and ``trial``."""
