@@ -118,7 +118,9 @@ def main(argv=None) -> int:
                 f"the step at resolution {a.step_resolution}: the default, then fractions of it")
             text.append(table(blocks, f"{scene} at {t:g} s, against {what}"))
     command = "python benchmarks/convergence.py " + " ".join(sys.argv[1:] if argv is None else argv)
-    text.append(f"Made by `{command.strip()}` on a machine with {os.cpu_count()} cores.\n")
+    from wetcloth.bench.common import made_by_text
+
+    text.append(made_by_text([(command.strip(), os.cpu_count())]) + "\n")
     print("\n".join(text))
     if a.out:
         from wetcloth.files import atomic_write
@@ -128,16 +130,17 @@ def main(argv=None) -> int:
 
 
 def table(blocks: list[tuple[str, list[dict]]], title: str) -> str:
-    lines = [f"**{title}**", "", "| integrator | resolution | step (ms) | lifted area (cm²) | gap volume (cm³) "
-             "| pull force (N) | sealed pockets | pocket pressure (kPa) | change (area / volume / force) |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for integ, rows in blocks:
-        for i, r in enumerate(rows):
-            ch = change_pct(rows[i - 1], r) if i else ""
-            lines.append(f"| {integ} | {r['resolution']} | {1e3 * r['dt_s']:.3g} | {r['lifted_area_cm2']:.1f} | "
-                         f"{r['gap_volume_cm3']:.1f} | {r['pull_force_n']:.2f} | {r['sealed_pockets']} | "
-                         f"{r['pocket_pressure_pa'] / 1e3:.2f} | {ch} |")
-    return "\n".join(lines) + "\n"
+    from wetcloth.bench.common import markdown_table
+
+    header = ["integrator", "resolution", "step (ms)", "lifted area (cm²)", "gap volume (cm³)", "pull force (N)",
+              "sealed pockets", "pocket pressure (kPa)", "change (area / volume / force)"]
+    rows = []
+    for integ, runs in blocks:
+        for i, r in enumerate(runs):
+            rows.append([integ, str(r["resolution"]), f"{1e3 * r['dt_s']:.3g}", f"{r['lifted_area_cm2']:.1f}",
+                         f"{r['gap_volume_cm3']:.1f}", f"{r['pull_force_n']:.2f}", str(r["sealed_pockets"]),
+                         f"{r['pocket_pressure_pa'] / 1e3:.2f}", change_pct(runs[i - 1], r) if i else ""])
+    return f"**{title}**\n\n" + markdown_table(header, rows) + "\n"
 
 
 if __name__ == "__main__":
