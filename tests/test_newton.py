@@ -12,23 +12,27 @@ import pytest
 from conftest import assert_corner_bounded, make_sim
 
 
-def _mid_step_solver(scene="one_pinch", resolution=12, seconds=0.6, **overrides):
+def _mid_step_solver(scene="one_pinch", resolution=12, seconds=0.6, sliding=False, **overrides):
     """A newton run stopped inside a step's setup at ``seconds`` (the pull under way, a sealed tent with
-    its rim on the ramp, points stuck, free and sliding): the solver with the step's data in place."""
+    its rim on the ramp, points stuck, free and sliding): the solver with the step's data in place. With
+    ``sliding``, the first step from there (within 0.2 s) in which points slide with kinetic friction."""
     sim = make_sim(scene, cloth__resolution=resolution, solver__integrator="newton", **overrides)
     sim.advance(seconds, record=False)
     solver = sim.solver
-    captured = {}
     direction = solver._direction
+    for _ in range(12):
+        captured = {}
 
-    def capture(grad, air_h, status, x):
-        captured.setdefault("x", x.copy())
-        captured.setdefault("status", status.copy())
-        return direction(grad, air_h, status, x)
+        def capture(grad, air_h, status, x):
+            captured.setdefault("x", x.copy())
+            captured.setdefault("status", status.copy())
+            return direction(grad, air_h, status, x)
 
-    solver._direction = capture
-    sim.step()
-    solver._direction = direction
+        solver._direction = capture
+        sim.step()
+        solver._direction = direction
+        if not sliding or len(solver._friction["pts"]):
+            break
     return sim, solver, captured["x"], captured["status"]
 
 
@@ -38,7 +42,7 @@ def test_the_potentials_gradient_is_its_derivative():
     central difference of Phi (steps of 10 nm: a spring's energy is only C1 where it passes its rest
     length) matches grad Phi . delta within 1e-6 relative, in the default scene's pull (springs, damping, bending, gravity, adhesion, grip, the pocket's air and, along the
     object, kinetic friction in it)."""
-    sim, solver, x, status = _mid_step_solver(seconds=0.7)  # a step that starts with points sliding
+    sim, solver, x, status = _mid_step_solver(seconds=0.7, sliding=True)
     E, grad, _ = solver._potential(x)
     friction = solver._friction["pts"]
     assert solver._air is not None and len(friction) > 0  # the air and friction are in it

@@ -38,7 +38,11 @@ Contact and Coulomb friction (eq. 3.4, 3.5), as projected Newton on bound constr
 * a point that slid feels kinetic friction mu_k F_n against its slip, F_n lagged from the
   last step (as incremental potential contact does: Li et al. 2020), smoothed below a
   slip speed of ``FRICTION_SLIP_M_S`` so that its potential is smooth; it sticks again in
-  the next step if it slid slower than ``STICK_SPEED_M_S``;
+  the next step if it slid slower than ``STICK_SPEED_M_S``. The smoothing is stiff (mu_k F_n
+  over a few micrometres of slip), so two things keep Newton from crawling through it: a point
+  inside it that the other forces push past mu_k F_n takes its direction with the Hessian it
+  will have sliding, and a step that would turn a point's slip back through zero stops it at
+  zero slip (a projection of the step, like the object's, measured by the line search);
 * only the points off the object and the contact points within ``BAND_RINGS`` rings of
   them (the rim's band) are in the system; the contact points further in are held, and
   the step checks at its end that they press on the object within their cone, widening
@@ -337,6 +341,14 @@ class NewtonEuler(Solver):
             along = np.where(y > 0, df1, 0.0)
             H = fr["mu_lam"][:, None, None] * (iso[:, None, None] * P + (along - iso)[:, None, None]
                                                * uhat[:, :, None] * uhat[:, None, :])
+            push, d_hat = self._pushed_out(grad, ut, y)
+            self._pushed = push
+            if push.any():
+                # Inside the smoothing but pushed past mu_k F_n: the point will slide, so its direction is
+                # taken with the Hessian it will have sliding (none along the push, mu_k F_n / eps across),
+                # not the smoothing's stiff one, whose step would be a fraction of eps.
+                Pp = P[push] - d_hat[push, :, None] * d_hat[push, None, :]
+                H[push] = (fr["mu_lam"][push] / eps)[:, None, None] * Pp
             diag[pts] += H
         H = kernels.block_values(len(self._indices), self._diag_slot, diag, self.si, self.sj, self._spring_slots,
                                  self.blocks, self._bend_slot, self.bend[2], self._grip_slot, self._grip_values())
@@ -495,6 +507,7 @@ class NewtonEuler(Solver):
         pts = np.flatnonzero(load_n > 0.0)
         self._friction = {"pts": pts, "n": self._n0[pts], "eps": FRICTION_SLIP_M_S * self._h,
                           "mu_lam": mu[pts] * load_n[pts]}
+        self._pushed = np.zeros(len(pts), bool)  # which the last direction took as sliding (:meth:`_pushed_out`)
 
     def _moving(self, on, held_next):
         """Which points move in this step's system: every point off the object, and the contact points
@@ -603,6 +616,7 @@ class NewtonEuler(Solver):
             for _ in range(MAX_HALVINGS):
                 trial = x + alpha * p
                 self._project_free(trial, status)
+                self._stop_reversed(x, trial)
                 # Armijo along the projected path (Bertsekas 1982): the decrease the gradient predicts
                 # for the move the projection leaves.
                 phi = self._potential(trial, want_grad=False)
@@ -677,18 +691,35 @@ class NewtonEuler(Solver):
         forces along the object pass its full kinetic friction mu_k F_n: there the smoothed friction is so
         stiff that Newton's step is tiny however far the point is from its solution, so a small step does
         not mean convergence (it would hold a point that must slide)."""
+        if not len(self._friction["pts"]):
+            return False
+        return bool(self._pushed_out(grad, *self._slip(x))[0].any())
+
+    def _stop_reversed(self, x, trial) -> None:
+        """A sliding point whose slip the step would turn back through zero stops at zero slip instead (its
+        friction is a cone there, which the Newton model, flat along the slip, cannot see): a projection of
+        the step, like the object's, that the line search's Armijo test then measures."""
         fr = self._friction
         if not len(fr["pts"]):
-            return False
+            return
         pts, n = fr["pts"], fr["n"]
-        ut, y = self._slip(x)
-        inside = y < fr["eps"]
-        if not inside.any():
-            return False
+        u0, y0 = self._slip(x)
+        u1, _ = self._slip(trial)
+        back = (y0 >= fr["eps"]) & ((u0 * u1).sum(axis=1) < 0.0) & self._on_object(trial)[pts]
+        if back.any():
+            trial[pts[back]] -= u1[back]
+
+    def _pushed_out(self, grad, ut, y):
+        """Which friction points sit inside friction's smoothing (slip under eps) while the other forces along
+        the object pass their full kinetic friction mu_k F_n, and the direction those forces push them (k, 3)."""
+        fr = self._friction
+        pts, n = fr["pts"], fr["n"]
         g = grad[pts] - (grad[pts] * n).sum(axis=1)[:, None] * n
-        other = self._friction_grad(ut, y) - g  # the other forces' tangential part: grad = friction's gradient - their force
+        other = self._friction_grad(ut, y) - g  # the other forces' tangential part
+        size = np.sqrt((other * other).sum(axis=1))
         # (a slack of 1e-3: a line search on the potential cannot resolve the balance much finer)
-        return bool((inside & (np.sqrt((other * other).sum(axis=1)) > fr["mu_lam"] * (1 + 1e-3))).any())
+        push = (y < fr["eps"]) & (size > fr["mu_lam"] * (1 + 1e-3))
+        return push, other / np.maximum(size, 1e-300)[:, None]
 
     def _slip(self, x):
         """The friction points' slip over the step along the object (k, 3), and its length (k,)."""
@@ -703,11 +734,16 @@ class NewtonEuler(Solver):
         return (fr["mu_lam"] * _friction_f1(y, fr["eps"]) / np.maximum(y, 1e-300) * (y > 0))[:, None] * ut
 
     def _crossed_smoothing(self, x, trial) -> bool:
-        """Whether a friction point's slip crossed the smoothing width eps between ``x`` and ``trial``."""
-        if not len(self._friction["pts"]):
+        """Whether a friction point left friction's smoothing between ``x`` and ``trial`` on a step sized by the
+        smoothing's stiffness (one the direction did not already take as sliding, :meth:`_pushed_out`): it
+        would slide further. (One that entered the smoothing ends within its width, 2 eps, of where a step
+        sized by the smoothing would take it.)"""
+        fr = self._friction
+        if not len(fr["pts"]):
             return False
-        eps = self._friction["eps"]
-        return bool(((self._slip(x)[1] < eps) != (self._slip(trial)[1] < eps)).any())
+        eps = fr["eps"]
+        left = (self._slip(x)[1] < eps) & (self._slip(trial)[1] >= eps)
+        return bool((left & ~self._pushed).any())
 
     def _shed(self, status, x, load) -> bool:
         """Where Newton has converged, a moving point that left the object sheds its friction load (one way:
