@@ -39,10 +39,13 @@ Contact and Coulomb friction (eq. 3.4, 3.5), as projected Newton on bound constr
   last step (as incremental potential contact does: Li et al. 2020), smoothed below a
   slip speed of ``FRICTION_SLIP_M_S`` so that its potential is smooth; it sticks again in
   the next step if it slid slower than ``STICK_SPEED_M_S``. The smoothing is stiff (mu_k F_n
-  over a few micrometres of slip), so two things keep Newton from crawling through it: a point
-  inside it that the other forces push past mu_k F_n takes its direction with the Hessian it
-  will have sliding, and a step that would turn a point's slip back through zero stops it at
-  zero slip (a projection of the step, like the object's, measured by the line search);
+  over a few micrometres of slip), so three things keep Newton from crawling through it: a
+  point that slid starts the step at no slip (started at its inertial prediction, a point that
+  is to stop overshoots zero slip, where the cone turns, and the line search halves the step
+  again and again), a point inside the smoothing that the other forces push past mu_k F_n
+  takes its direction with the model it will have sliding (its full kinetic friction, no
+  stiffness along the push), and a step that carries such a point out of the smoothing has not
+  for that reason failed to converge;
 * only the points off the object and the contact points within ``BAND_RINGS`` rings of
   them (the rim's band) are in the system; the contact points further in are held, and
   the step checks at its end that they press on the object within their cone, widening
@@ -314,6 +317,7 @@ class NewtonEuler(Solver):
         ndof, dof, frame = self._frames(status)
         n_red = int(ndof.sum())
         self.last_dofs = n_red
+        sliding_grad = None  # the gradient the direction is taken with, where it is not grad (below)
         if n_red == 0:
             return np.zeros_like(x)
         h = self._h
@@ -345,30 +349,35 @@ class NewtonEuler(Solver):
             self._pushed = push
             if push.any():
                 # Inside the smoothing but pushed past mu_k F_n: the point will slide, so its direction is
-                # taken with the Hessian it will have sliding (none along the push, mu_k F_n / eps across),
-                # not the smoothing's stiff one, whose step would be a fraction of eps.
+                # taken with the model it will have sliding: its full kinetic friction mu_k F_n against the
+                # push, and no stiffness along it (mu_k F_n / eps across), not the smoothing's stiff one,
+                # whose step would be a fraction of eps.
                 Pp = P[push] - d_hat[push, :, None] * d_hat[push, None, :]
                 H[push] = (fr["mu_lam"][push] / eps)[:, None, None] * Pp
+                sliding_grad = grad.copy()
+                sliding_grad[pts[push]] += fr["mu_lam"][push, None] * (d_hat[push] - f1[push, None] * uhat[push])
             diag[pts] += H
         H = kernels.block_values(len(self._indices), self._diag_slot, diag, self.si, self.sj, self._spring_slots,
                                  self.blocks, self._bend_slot, self.bend[2], self._grip_slot, self._grip_values())
         rowptr, cols, vals = kernels.reduced_csr(self._indptr, self._indices, H, dof, ndof, frame, n_red)
         A = sp.csc_matrix((vals, cols, rowptr), shape=(n_red, n_red))  # symmetric: its CSR is its CSC
         rhs = np.empty(n_red)
-        kernels.reduce(-grad, dof, ndof, frame, rhs)
+        kernels.reduce(-(grad if sliding_grad is None else sliding_grad), dof, ndof, frame, rhs)
         # Each sealed pocket's Boyle term, rank one in reduced coordinates: s_k u_k u_k^T.
         U, s_k = np.zeros((n_red, 0)), np.zeros(0)
         if stiff is not None and stiff.any():
             a = self._air
             ks = np.flatnonzero(stiff > 0)
             U = np.zeros((n_red, len(ks)))
-            g_full = np.zeros((self.N, 3))
+            column = np.full(len(stiff), -1)
+            column[ks] = np.arange(len(ks))
+            c_pair = column[a["pair_label"]]
+            use = c_pair >= 0
+            at = c_pair[use] * self.N + a["pair_point"][use]  # each pair's (pocket's column, point)
+            g_all = np.stack([np.bincount(at, grads[use, c], minlength=len(ks) * self.N) for c in range(3)], axis=1)
             col_k = np.empty(n_red)
-            for c_, k_ in enumerate(ks):
-                sel = a["pair_label"] == k_
-                g_full[:] = 0.0
-                np.add.at(g_full, a["pair_point"][sel], grads[sel])
-                kernels.reduce(g_full, dof, ndof, frame, col_k)
+            for c_ in range(len(ks)):
+                kernels.reduce(g_all[c_ * self.N:(c_ + 1) * self.N], dof, ndof, frame, col_k)
                 U[:, c_] = col_k
             s_k = stiff[ks]
         self.cost_s["assembly"] += time.perf_counter() - t_assembly
@@ -379,6 +388,14 @@ class NewtonEuler(Solver):
             z = self._factorise_and_solve(A, U, s_k, rhs, ndof, dof, frame)
         out = np.empty_like(x)
         kernels.expand(z, dof, ndof, frame, out)
+        if sliding_grad is not None and not float((grad * out).sum()) < 0.0:
+            # The sliding model's direction does not descend Phi: the plain Newton direction instead.
+            self._pushed[:] = False
+            kernels.reduce(-grad, dof, ndof, frame, rhs)
+            z = self._pcg(A, U, s_k, rhs, self._factor, ndof, frame)
+            if z is None:
+                z = self._factorise_and_solve(A, U, s_k, rhs, ndof, dof, frame)
+            kernels.expand(z, dof, ndof, frame, out)
         return out
 
     @staticmethod
@@ -576,11 +593,14 @@ class NewtonEuler(Solver):
         anchor = xn - np.where(on, self._d0, 0.0)[:, None] * self._n0  # on the surface
         load = np.where(on & ~self.stuck, self.load, 0.0)
         mu = np.full(N, m.friction_kinetic)
-        # The inertial prediction, held points where they are held, free points outside the object.
+        # The start: the inertial prediction, held points where they are held, the points that slid on
+        # the object where they stand (no slip: a point that is to stop is not carried past zero slip,
+        # where friction's cone turns, and one that is to slide is pushed out of the smoothing in one
+        # iteration, below), free points outside the object.
         self._x_hat = xn + h * vn
         self._x_hat[self.pinned] = targets
         x = self._x_hat.copy()
-        held = (status == STUCK) | (status == NORMAL)
+        held = (status == STUCK) | (status == NORMAL) | (load > 0)
         x[held] = np.where(on[held, None], anchor[held], xn[held])
         self._project_free(x, status)
         self._setup_friction(load, mu)
@@ -616,7 +636,6 @@ class NewtonEuler(Solver):
             for _ in range(MAX_HALVINGS):
                 trial = x + alpha * p
                 self._project_free(trial, status)
-                self._stop_reversed(x, trial)
                 # Armijo along the projected path (Bertsekas 1982): the decrease the gradient predicts
                 # for the move the projection leaves.
                 phi = self._potential(trial, want_grad=False)
@@ -695,20 +714,6 @@ class NewtonEuler(Solver):
             return False
         return bool(self._pushed_out(grad, *self._slip(x))[0].any())
 
-    def _stop_reversed(self, x, trial) -> None:
-        """A sliding point whose slip the step would turn back through zero stops at zero slip instead (its
-        friction is a cone there, which the Newton model, flat along the slip, cannot see): a projection of
-        the step, like the object's, that the line search's Armijo test then measures."""
-        fr = self._friction
-        if not len(fr["pts"]):
-            return
-        pts, n = fr["pts"], fr["n"]
-        u0, y0 = self._slip(x)
-        u1, _ = self._slip(trial)
-        back = (y0 >= fr["eps"]) & ((u0 * u1).sum(axis=1) < 0.0) & self._on_object(trial)[pts]
-        if back.any():
-            trial[pts[back]] -= u1[back]
-
     def _pushed_out(self, grad, ut, y):
         """Which friction points sit inside friction's smoothing (slip under eps) while the other forces along
         the object pass their full kinetic friction mu_k F_n, and the direction those forces push them (k, 3)."""
@@ -734,16 +739,16 @@ class NewtonEuler(Solver):
         return (fr["mu_lam"] * _friction_f1(y, fr["eps"]) / np.maximum(y, 1e-300) * (y > 0))[:, None] * ut
 
     def _crossed_smoothing(self, x, trial) -> bool:
-        """Whether a friction point left friction's smoothing between ``x`` and ``trial`` on a step sized by the
-        smoothing's stiffness (one the direction did not already take as sliding, :meth:`_pushed_out`): it
-        would slide further. (One that entered the smoothing ends within its width, 2 eps, of where a step
-        sized by the smoothing would take it.)"""
+        """Whether a friction point's slip crossed the smoothing width eps between ``x`` and ``trial`` on a step
+        sized by the other side's model: its friction changes there between the smoothing's and mu_k F_n, so
+        the point and its neighbours are not yet in balance. A point the direction already took as sliding,
+        with its kinetic friction (:meth:`_pushed_out`), does not count when it leaves."""
         fr = self._friction
         if not len(fr["pts"]):
             return False
         eps = fr["eps"]
-        left = (self._slip(x)[1] < eps) & (self._slip(trial)[1] >= eps)
-        return bool((left & ~self._pushed).any())
+        inside_before, inside_after = self._slip(x)[1] < eps, self._slip(trial)[1] < eps
+        return bool(((inside_before & ~inside_after & ~self._pushed) | (~inside_before & inside_after)).any())
 
     def _shed(self, status, x, load) -> bool:
         """Where Newton has converged, a moving point that left the object sheds its friction load (one way:
