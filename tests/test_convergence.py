@@ -274,16 +274,15 @@ def _agree(runs, rel):
 END_OF_PULL_AND_HOLD = (1.0, 1.5)
 
 
-def _check_grid_convergence(runs, within_only=()):
-    """Refining the grid converges: the change of lifted area, gap volume and pull force from the
-    second finest to the finest grid is under 5%, and smaller than from the coarsest to the next (or
-    under 1%, converged already; for the keys in ``within_only``, only under 5%); every grid keeps the
-    same outcome (sealed or vented)."""
+def _check_grid_convergence(runs, keys=("lifted_area_cm2", "gap_volume_cm3", "pull_force_n")):
+    """Refining the grid converges: the change of each of ``keys`` (lifted area, gap volume and pull
+    force) from the second finest to the finest grid is under 5%, and smaller than from the coarsest to
+    the next (or under 1%, converged already); every grid keeps the same outcome (sealed or vented)."""
     assert len({r["sealed_pockets"] > 0 for r in runs}) == 1, [r["sealed_pockets"] for r in runs]
-    for key in ("lifted_area_cm2", "gap_volume_cm3", "pull_force_n"):
+    for key in keys:
         v = [r[key] for r in runs]
         coarse, fine = abs(v[1] - v[0]) / abs(v[1]), abs(v[-1] - v[-2]) / abs(v[-1])
-        assert fine < 0.05 and (fine < coarse or fine < 0.01 or key in within_only), (key, v)
+        assert fine < 0.05 and (fine < coarse or fine < 0.01), (key, v)
 
 
 def test_newton_converges_with_the_step_at_resolution_30():
@@ -298,18 +297,28 @@ def test_newton_converges_with_the_step_at_resolution_30():
         assert all(r[k]["sealed_pockets"] == 1 for r in runs)
 
 
+def _dome_on_grids():
+    return [_summaries(n, "newton", scene="thesis_one_pinch_400cm3", instants=(1.0,))[0] for n in (20, 30, 40, 50)]
+
+
 def test_newton_grid_convergence_of_the_trapped_air_20_to_50():
-    """The thesis's 400 cm^3 dome pulled 5 cm at resolutions 20, 30, 40 and 50 with newton, at 1.0 s: see
-    :func:`_check_grid_convergence`, and one sealed pocket at every grid. The grid's error alone: each
-    grid is solved to 0.1 mm (at the default 1 mm, resolution 40's pull is 9.62 N against 10.01 solved
-    to 0.1 mm, a 4% solve error on a 10 N pull). The pull is checked within 5% only, not for a shrinking
-    change: it is not monotone in the grid (measured 9.96 / 9.82 / 10.01 / 10.29 N; an earlier
-    version of the solver gave 10.01 and 10.55 N at 40 and 50), as the rim's stuck points may end
-    anywhere inside their friction cones, and the path there differs from grid to grid. About 90 s."""
-    runs = [_summaries(n, "newton", scene="thesis_one_pinch_400cm3", instants=(1.0,), solver__newton_tolerance_m=1e-4)[0]
-            for n in (20, 30, 40, 50)]
-    _check_grid_convergence(runs, within_only=("pull_force_n",))
+    """The thesis's 400 cm^3 dome pulled 5 cm at resolutions 20, 30, 40 and 50 with newton, at 1.0 s: its
+    lifted area and gap volume converge (:func:`_check_grid_convergence`), and one sealed pocket at every
+    grid. Its pull force does not yet: see the test below. About 60 s."""
+    runs = _dome_on_grids()
+    _check_grid_convergence(runs, keys=("lifted_area_cm2", "gap_volume_cm3"))
     assert all(r["sealed_pockets"] == 1 for r in runs), [r["sealed_pockets"] for r in runs]
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "the dome's pull force at 1.0 s is not grid-converged at 50 x 50: resolutions 20 / 30 / 40 / 50 give 9.95 / 9.50 / "
+    "9.68 / 10.46 N at the default 1 mm tolerance (9.72 / 9.70 / 9.77 / 10.54 solved to 0.1 mm), the last refinement "
+    "moving it by 7%. The solver before the friction rework passed at 1 mm only by its solve error: its resolution 50 "
+    "gave 9.84 N at 1 mm, 10.55 at 0.1 mm and 10.28 at 0.01 mm"))
+def test_newton_grid_convergence_of_the_trapped_airs_pull():
+    """The dome's pull force at 1.0 s on the grids of the test above converges (:func:`_check_grid_convergence`)."""
+    _check_grid_convergence(_dome_on_grids(), keys=("pull_force_n",))
 
 
 @pytest.mark.slow

@@ -131,7 +131,7 @@ def test_energy_audit_of_a_pulled_and_held_tent(resolution, integrator):
     newton applies the force at each step's end over the step's motion, which differs from the fall of
     the energy by its curvature times the motion squared, and the pull's valve events (the film's entry
     pressure) land inside its frame-long steps. It is the step's error, not the solve's: solved to 10 um
-    at 1/60 s it is 3.8% over the pull at resolution 20 and 3.5% at 12 (3.1% and 2.0% at the default
+    at 1/60 s it is 3.8% over the pull at resolution 20 and 3.5% at 12 (2.4% and 1.6% at the default
     1 mm tolerance); earlier measurements at 1 mm gave 1.9% at 1/120 s, 3.0% at 1/240, 1.2% at 1/480 (not
     a clean first-order trend); over the hold under 0.7%."""
     pull, hold, _, scale = _audit(resolution, integrator)

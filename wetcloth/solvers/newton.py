@@ -39,13 +39,11 @@ Contact and Coulomb friction (eq. 3.4, 3.5), as projected Newton on bound constr
   last step (as incremental potential contact does: Li et al. 2020), smoothed below a
   slip speed of ``FRICTION_SLIP_M_S`` so that its potential is smooth; it sticks again in
   the next step if it slid slower than ``STICK_SPEED_M_S``. The smoothing is stiff (mu_k F_n
-  over a few micrometres of slip), so three things keep Newton from crawling through it: a
-  point that slid starts the step at no slip (started at its inertial prediction, a point that
-  is to stop overshoots zero slip, where the cone turns, and the line search halves the step
-  again and again), a point inside the smoothing that the other forces push past mu_k F_n
-  takes its direction with the model it will have sliding (its full kinetic friction, no
-  stiffness along the push), and a step that carries such a point out of the smoothing has not
-  for that reason failed to converge;
+  over a few micrometres of slip), so a point that slid starts the step at no slip: started
+  at its inertial prediction, a point that is to stop overshoots zero slip, where the cone
+  turns, and the line search halves the step again and again. A step whose slip crosses the
+  smoothing's edge, either way, has not converged (the step was sized by the other side's
+  stiffness), nor has one that leaves a point inside the smoothing pushed past mu_k F_n;
 * only the points off the object and the contact points within ``BAND_RINGS`` rings of
   them (the rim's band) are in the system; the contact points further in are held, and
   the step checks at its end that they press on the object within their cone, widening
@@ -317,7 +315,6 @@ class NewtonEuler(Solver):
         ndof, dof, frame = self._frames(status)
         n_red = int(ndof.sum())
         self.last_dofs = n_red
-        sliding_grad = None  # the gradient the direction is taken with, where it is not grad (below)
         if n_red == 0:
             return np.zeros_like(x)
         h = self._h
@@ -345,24 +342,13 @@ class NewtonEuler(Solver):
             along = np.where(y > 0, df1, 0.0)
             H = fr["mu_lam"][:, None, None] * (iso[:, None, None] * P + (along - iso)[:, None, None]
                                                * uhat[:, :, None] * uhat[:, None, :])
-            push, d_hat = self._pushed_out(grad, ut, y)
-            self._pushed = push
-            if push.any():
-                # Inside the smoothing but pushed past mu_k F_n: the point will slide, so its direction is
-                # taken with the model it will have sliding: its full kinetic friction mu_k F_n against the
-                # push, and no stiffness along it (mu_k F_n / eps across), not the smoothing's stiff one,
-                # whose step would be a fraction of eps.
-                Pp = P[push] - d_hat[push, :, None] * d_hat[push, None, :]
-                H[push] = (fr["mu_lam"][push] / eps)[:, None, None] * Pp
-                sliding_grad = grad.copy()
-                sliding_grad[pts[push]] += fr["mu_lam"][push, None] * (d_hat[push] - f1[push, None] * uhat[push])
             diag[pts] += H
         H = kernels.block_values(len(self._indices), self._diag_slot, diag, self.si, self.sj, self._spring_slots,
                                  self.blocks, self._bend_slot, self.bend[2], self._grip_slot, self._grip_values())
         rowptr, cols, vals = kernels.reduced_csr(self._indptr, self._indices, H, dof, ndof, frame, n_red)
         A = sp.csc_matrix((vals, cols, rowptr), shape=(n_red, n_red))  # symmetric: its CSR is its CSC
         rhs = np.empty(n_red)
-        kernels.reduce(-(grad if sliding_grad is None else sliding_grad), dof, ndof, frame, rhs)
+        kernels.reduce(-grad, dof, ndof, frame, rhs)
         # Each sealed pocket's Boyle term, rank one in reduced coordinates: s_k u_k u_k^T.
         U, s_k = np.zeros((n_red, 0)), np.zeros(0)
         if stiff is not None and stiff.any():
@@ -388,14 +374,6 @@ class NewtonEuler(Solver):
             z = self._factorise_and_solve(A, U, s_k, rhs, ndof, dof, frame)
         out = np.empty_like(x)
         kernels.expand(z, dof, ndof, frame, out)
-        if sliding_grad is not None and not float((grad * out).sum()) < 0.0:
-            # The sliding model's direction does not descend Phi: the plain Newton direction instead.
-            self._pushed[:] = False
-            kernels.reduce(-grad, dof, ndof, frame, rhs)
-            z = self._pcg(A, U, s_k, rhs, self._factor, ndof, frame)
-            if z is None:
-                z = self._factorise_and_solve(A, U, s_k, rhs, ndof, dof, frame)
-            kernels.expand(z, dof, ndof, frame, out)
         return out
 
     @staticmethod
@@ -524,7 +502,6 @@ class NewtonEuler(Solver):
         pts = np.flatnonzero(load_n > 0.0)
         self._friction = {"pts": pts, "n": self._n0[pts], "eps": FRICTION_SLIP_M_S * self._h,
                           "mu_lam": mu[pts] * load_n[pts]}
-        self._pushed = np.zeros(len(pts), bool)  # which the last direction took as sliding (:meth:`_pushed_out`)
 
     def _moving(self, on, held_next):
         """Which points move in this step's system: every point off the object, and the contact points
@@ -595,8 +572,7 @@ class NewtonEuler(Solver):
         mu = np.full(N, m.friction_kinetic)
         # The start: the inertial prediction, held points where they are held, the points that slid on
         # the object where they stand (no slip: a point that is to stop is not carried past zero slip,
-        # where friction's cone turns, and one that is to slide is pushed out of the smoothing in one
-        # iteration, below), free points outside the object.
+        # where friction's cone turns), free points outside the object.
         self._x_hat = xn + h * vn
         self._x_hat[self.pinned] = targets
         x = self._x_hat.copy()
@@ -741,14 +717,13 @@ class NewtonEuler(Solver):
     def _crossed_smoothing(self, x, trial) -> bool:
         """Whether a friction point's slip crossed the smoothing width eps between ``x`` and ``trial`` on a step
         sized by the other side's model: its friction changes there between the smoothing's and mu_k F_n, so
-        the point and its neighbours are not yet in balance. A point the direction already took as sliding,
-        with its kinetic friction (:meth:`_pushed_out`), does not count when it leaves."""
+        the point and its neighbours are not yet in balance."""
         fr = self._friction
         if not len(fr["pts"]):
             return False
         eps = fr["eps"]
         inside_before, inside_after = self._slip(x)[1] < eps, self._slip(trial)[1] < eps
-        return bool(((inside_before & ~inside_after & ~self._pushed) | (~inside_before & inside_after)).any())
+        return bool((inside_before != inside_after).any())
 
     def _shed(self, status, x, load) -> bool:
         """Where Newton has converged, a moving point that left the object sheds its friction load (one way:
