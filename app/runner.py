@@ -48,7 +48,7 @@ RESOLUTIONS = (10, 12, 16, 20, 25, 30, 40, 50)
 # symplectic with the machine shared, so on the slow side). The app's
 # default resolution is chosen from it (realtime_resolution): re-measure it, and the default follows.
 MEASURED_COST_S_PER_S: dict[str, dict[int, float]] = {
-    "newton": {10: 0.69, 12: 0.51, 16: 1.03, 20: 1.71, 25: 3.44, 30: 4.21, 40: 8.93, 50: 17.64},
+    "newton": {10: 0.48, 12: 0.50, 16: 0.65, 20: 1.16, 25: 1.63, 30: 3.95, 40: 8.14, 50: 17.38},
     "xpbd": {10: 0.52, 12: 0.75, 16: 1.39, 20: 2.18, 25: 3.20, 30: 4.70, 40: 8.16, 50: 12.88},
     "implicit": {10: 5.4, 12: 4.7, 16: 9.5, 20: 17.1},
     "symplectic": {10: 24.9, 12: 31.5, 16: 50.7, 20: 72.0},
