@@ -241,17 +241,17 @@ def test_air_is_conserved_through_merges_splits_and_vents():
 
 # -- the step and the grid -----------------------------------------------------------------------------
 
-def _scene_at_step(scene, resolution, integrator, dt_fraction, **overrides):
+def _scene_at_step(scene, resolution, integrator, dt_fraction):
     """``scene`` at ``resolution`` with ``integrator`` at ``dt_fraction`` of its default step."""
     from wetcloth.model import DEFAULT_DT_S
 
     return make_sim(scene, cloth__resolution=resolution, solver__integrator=integrator,
-                    solver__dt_s=DEFAULT_DT_S[integrator] * dt_fraction, **overrides)
+                    solver__dt_s=DEFAULT_DT_S[integrator] * dt_fraction)
 
 
-def _summaries(resolution, integrator, dt_fraction=1.0, scene="one_pinch", instants=(1.5,), **overrides):
+def _summaries(resolution, integrator, dt_fraction=1.0, scene="one_pinch", instants=(1.5,)):
     """The scene's summary at each of ``instants`` (seconds, ascending) of one run."""
-    sim = _scene_at_step(scene, resolution, integrator, dt_fraction, **overrides)
+    sim = _scene_at_step(scene, resolution, integrator, dt_fraction)
     out = []
     for t in instants:
         sim.advance(t - sim.state.t_s, record=False)

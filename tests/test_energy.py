@@ -115,7 +115,7 @@ def _audit(resolution, integrator, **overrides):
     return pull, hold, fastest_rim, abs(pull[1])
 
 
-PULL_AUDIT_TOLERANCE = {"symplectic": 0.02, "newton": 0.05}
+PULL_AUDIT_TOLERANCE = {"symplectic": 0.02, "newton": 0.03}
 
 
 @pytest.mark.parametrize("resolution", [12, 20])
@@ -124,7 +124,7 @@ def test_energy_audit_of_a_pulled_and_held_tent(resolution, integrator):
     """Energy audit (the air is a potential): the work of the pressure force each integrator applied,
     summed over its own steps, equals the work the air did, the fall of its energy P_o V - K ln V at
     the air it held, over the hold (1.05 to 1.35 s) within 2% of the air's work over the pull, and over
-    the pull itself (to 1.05 s) within 2% (symplectic) or 5% (newton): the default scene at resolutions
+    the pull itself (to 1.05 s) within 2% (symplectic) or 3% (newton): the default scene at resolutions
     12 and 20. (That a force with a curl does work round a closed loop, and so fails this,
     test_wet_physics checks on the loop.)
 

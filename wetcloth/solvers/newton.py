@@ -686,21 +686,18 @@ class NewtonEuler(Solver):
         forces along the object pass its full kinetic friction mu_k F_n: there the smoothed friction is so
         stiff that Newton's step is tiny however far the point is from its solution, so a small step does
         not mean convergence (it would hold a point that must slide)."""
-        if not len(self._friction["pts"]):
-            return False
-        return bool(self._pushed_out(grad, *self._slip(x))[0].any())
-
-    def _pushed_out(self, grad, ut, y):
-        """Which friction points sit inside friction's smoothing (slip under eps) while the other forces along
-        the object pass their full kinetic friction mu_k F_n, and the direction those forces push them (k, 3)."""
         fr = self._friction
+        if not len(fr["pts"]):
+            return False
         pts, n = fr["pts"], fr["n"]
+        ut, y = self._slip(x)
+        inside = y < fr["eps"]
+        if not inside.any():
+            return False
         g = grad[pts] - (grad[pts] * n).sum(axis=1)[:, None] * n
-        other = self._friction_grad(ut, y) - g  # the other forces' tangential part
-        size = np.sqrt((other * other).sum(axis=1))
+        other = self._friction_grad(ut, y) - g  # the other forces' tangential part: grad = friction's gradient - their force
         # (a slack of 1e-3: a line search on the potential cannot resolve the balance much finer)
-        push = (y < fr["eps"]) & (size > fr["mu_lam"] * (1 + 1e-3))
-        return push, other / np.maximum(size, 1e-300)[:, None]
+        return bool((inside & (np.sqrt((other * other).sum(axis=1)) > fr["mu_lam"] * (1 + 1e-3))).any())
 
     def _slip(self, x):
         """The friction points' slip over the step along the object (k, 3), and its length (k,)."""
@@ -715,15 +712,13 @@ class NewtonEuler(Solver):
         return (fr["mu_lam"] * _friction_f1(y, fr["eps"]) / np.maximum(y, 1e-300) * (y > 0))[:, None] * ut
 
     def _crossed_smoothing(self, x, trial) -> bool:
-        """Whether a friction point's slip crossed the smoothing width eps between ``x`` and ``trial`` on a step
-        sized by the other side's model: its friction changes there between the smoothing's and mu_k F_n, so
-        the point and its neighbours are not yet in balance."""
-        fr = self._friction
-        if not len(fr["pts"]):
+        """Whether a friction point's slip crossed the smoothing width eps between ``x`` and ``trial``: its
+        friction changes there between the smoothing's and mu_k F_n, and the step was sized by the other
+        side's stiffness, so the point and its neighbours are not yet in balance."""
+        if not len(self._friction["pts"]):
             return False
-        eps = fr["eps"]
-        inside_before, inside_after = self._slip(x)[1] < eps, self._slip(trial)[1] < eps
-        return bool((inside_before != inside_after).any())
+        eps = self._friction["eps"]
+        return bool(((self._slip(x)[1] < eps) != (self._slip(trial)[1] < eps)).any())
 
     def _shed(self, status, x, load) -> bool:
         """Where Newton has converged, a moving point that left the object sheds its friction load (one way:
