@@ -38,7 +38,10 @@ Contact and Coulomb friction (eq. 3.4, 3.5), as projected Newton on bound constr
 * a point that slid feels kinetic friction mu_k F_n against its slip, F_n lagged from the
   last step (as incremental potential contact does: Li et al. 2020), smoothed below a
   slip speed of ``FRICTION_SLIP_M_S`` so that its potential is smooth; it sticks again in
-  the next step if it slid slower than ``STICK_SPEED_M_S``. The smoothing is stiff (mu_k F_n
+  the next step if it slid slower than ``STICK_SPEED_M_S``. A held point that an iterate lifts
+  off the object is free at once; landing again within the step, it slides free of friction
+  until the step ends (the peel front does this: measured, with the exact alternatives tried,
+  in docs/model.md, "Known limits"). The smoothing is stiff (mu_k F_n
   over a few micrometres of slip), so a point that slid starts the step at no slip: started
   at its inertial prediction, a point that is to stop overshoots zero slip, where the cone
   turns, and the line search halves the step again and again. A step whose slip crosses the
