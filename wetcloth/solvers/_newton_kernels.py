@@ -1,9 +1,9 @@
 """The Newton integrator's per-element loops as numba kernels (see newton.py).
 
-The springs' energy, gradient and projected Hessian blocks, the system's 3 x 3
-blocks on the point pattern and the reduced system's rows are loops over ten
-thousand elements of a few flops each: as NumPy they would be tens of calls per
-iteration, compiled they are one each.
+The potential (all but the air) and its gradient, the springs' projected Hessian
+blocks, the system's 3 x 3 blocks on the point pattern and the reduced system's
+rows are loops over ten thousand elements of a few flops each: as NumPy they
+would be tens of calls per iteration, compiled they are one each.
 """
 
 from __future__ import annotations
@@ -105,27 +105,45 @@ def expand(red, dof, ndof, frame, out):
 
 
 @_jit
-def block_values(n_blocks, diag_slot, diag, si, sj, spring_slots, blocks, bend_slot, bend_val, grip_slot, grip_val):
-    """The system's 3 x 3 blocks on the point pattern (``n_blocks`` of them): per point its diagonal
-    block, each spring's block at (i, i), (j, j) and minus it at (i, j), (j, i) (``spring_slots`` (S, 4)),
-    the bending matrix's scalar entries and the grip's k_q w_i w_j times the identity."""
-    H = np.zeros((n_blocks, 3, 3))
-    for i in range(diag_slot.shape[0]):
-        H[diag_slot[i]] += diag[i]
+def block_values(indptr, indices, ndof, diag_slot, diag, si, sj, spring_slots, blocks, bend_slot, bend_row, bend_val,
+                 grip_slot, grip_row, grip_val):
+    """The system's 3 x 3 blocks on the point pattern, in the rows and columns of the moving points (those
+    with ``ndof`` > 0; the rest are left unset, and :func:`reduced_csr` does not read them): per point its
+    diagonal block, each spring's block at (i, i), (j, j) and minus it at (i, j), (j, i) (``spring_slots``
+    (S, 4)), the bending matrix's scalar entries and the grip's k_q w_i w_j times the identity."""
+    H = np.empty((indices.shape[0], 3, 3))
+    for i in range(ndof.shape[0]):
+        if ndof[i] == 0:
+            continue
+        for e in range(indptr[i], indptr[i + 1]):
+            for p in range(3):
+                for q in range(3):
+                    H[e, p, q] = 0.0
+        for p in range(3):
+            for q in range(3):
+                H[diag_slot[i], p, q] += diag[i, p, q]
     for s in range(si.shape[0]):
+        mi = ndof[si[s]] > 0
+        mj = ndof[sj[s]] > 0
+        if not (mi or mj):
+            continue
         for p in range(3):
             for q in range(3):
                 b = blocks[s, p, q]
-                H[spring_slots[s, 0], p, q] += b
-                H[spring_slots[s, 1], p, q] += b
-                H[spring_slots[s, 2], p, q] -= b
-                H[spring_slots[s, 3], p, q] -= b
+                if mi:
+                    H[spring_slots[s, 0], p, q] += b
+                    H[spring_slots[s, 2], p, q] -= b
+                if mj:
+                    H[spring_slots[s, 1], p, q] += b
+                    H[spring_slots[s, 3], p, q] -= b
     for e in range(bend_slot.shape[0]):
-        for p in range(3):
-            H[bend_slot[e], p, p] += bend_val[e]
+        if ndof[bend_row[e]] > 0:
+            for p in range(3):
+                H[bend_slot[e], p, p] += bend_val[e]
     for e in range(grip_slot.shape[0]):
-        for p in range(3):
-            H[grip_slot[e], p, p] += grip_val[e]
+        if ndof[grip_row[e]] > 0:
+            for p in range(3):
+                H[grip_slot[e], p, p] += grip_val[e]
     return H
 
 
@@ -134,7 +152,7 @@ def reduced_csr(indptr, indices, H, dof, ndof, frame, n_red):
     """The reduced system as CSR (symmetric, so also its CSC): each moving point's rows, with the blocks
     F_i H_ij F_j^T of its moving neighbours j in column order, the frames' first ndof rows."""
     N = dof.shape[0]
-    rowptr = np.zeros(n_red + 1, np.int64)
+    rowptr = np.zeros(n_red + 1, np.int32)
     for i in range(N):
         if ndof[i] == 0:
             continue
@@ -145,14 +163,15 @@ def reduced_csr(indptr, indices, H, dof, ndof, frame, n_red):
             rowptr[dof[i] + p + 1] = w
     for r in range(n_red):
         rowptr[r + 1] += rowptr[r]
-    cols = np.empty(rowptr[n_red], np.int64)
+    cols = np.empty(rowptr[n_red], np.int32)
     vals = np.empty(rowptr[n_red])
     T = np.empty((3, 3))
+    fill = np.zeros(3, np.int64)
     for i in range(N):
         ki = ndof[i]
         if ki == 0:
             continue
-        fill = np.zeros(3, np.int64)
+        fill[:] = 0
         for e in range(indptr[i], indptr[i + 1]):
             j = indices[e]
             kj = ndof[j]
@@ -176,3 +195,102 @@ def reduced_csr(indptr, indices, H, dof, ndof, frame, n_red):
                     vals[base + q] = v
                 fill[p] += kj
     return rowptr, cols, vals
+
+
+@_jit
+def potential(x, x_hat, xn, mass, drag, gravity, h, si, sj, rest, k, c, ratio,
+              b_indptr, b_indices, b_data, g_pts, g_w, g_start, g_k, g_target,
+              d0, n0, adh_t, delta, f_pts, f_n, f_mu_lam, f_eps, want_grad, grad, blocks, gap):
+    """Phi(x) less the air's energy: inertia and drag, gravity, the springs and their damping (with their
+    blocks, :func:`springs`), bending (its CSR matrix on each coordinate), the grip (each group's spring
+    k_q / 2 |target - sum_i w_i x_i|^2), the film's adhesion on the gap over the tangent planes (written into
+    ``gap``) and kinetic friction mu_k F_n f0(|u_t|) at the friction points. Adds the gradient to ``grad``
+    (zeroed here) if ``want_grad``."""
+    N = x.shape[0]
+    inv_h2 = 1.0 / (h * h)
+    E_in = 0.0
+    E_dr = 0.0
+    E_g = 0.0
+    for i in range(N):
+        for a in range(3):
+            dh = x[i, a] - x_hat[i, a]
+            st = x[i, a] - xn[i, a]
+            E_in += mass[i] * dh * dh
+            E_dr += drag[i] * st * st
+            E_g += mass[i] * x[i, a] * gravity[a]
+            if want_grad:
+                grad[i, a] = mass[i] * dh * inv_h2 + drag[i] * st / h - mass[i] * gravity[a]
+    E = 0.5 * E_in * inv_h2 + 0.5 * E_dr / h - E_g
+    if want_grad:
+        E += springs(x, xn, si, sj, rest, k, c, ratio, h, grad, blocks, True)
+    else:
+        E += springs_energy(x, xn, si, sj, rest, k, c, ratio, h)
+    # bending: 1/2 x^T K x per coordinate
+    E_b = 0.0
+    for i in range(b_indptr.shape[0] - 1):
+        for a in range(3):
+            kx = 0.0
+            for e in range(b_indptr[i], b_indptr[i + 1]):
+                kx += b_data[e] * x[b_indices[e], a]
+            E_b += x[i, a] * kx
+            if want_grad:
+                grad[i, a] += kx
+    E += 0.5 * E_b
+    # the grip
+    for q in range(g_start.shape[0] - 1):
+        r0 = g_target[q, 0]
+        r1 = g_target[q, 1]
+        r2 = g_target[q, 2]
+        for e in range(g_start[q], g_start[q + 1]):
+            p = g_pts[e]
+            r0 -= g_w[e] * x[p, 0]
+            r1 -= g_w[e] * x[p, 1]
+            r2 -= g_w[e] * x[p, 2]
+        E += 0.5 * g_k[q] * (r0 * r0 + r1 * r1 + r2 * r2)
+        if want_grad:
+            for e in range(g_start[q], g_start[q + 1]):
+                p = g_pts[e]
+                wk = g_w[e] * g_k[q]
+                grad[p, 0] -= wk * r0
+                grad[p, 1] -= wk * r1
+                grad[p, 2] -= wk * r2
+    # the film's adhesion: -t A (delta - g)^2 / (2 delta) within its range, continued linearly below contact
+    for i in range(N):
+        g = d0[i] + (x[i, 0] - xn[i, 0]) * n0[i, 0] + (x[i, 1] - xn[i, 1]) * n0[i, 1] + (x[i, 2] - xn[i, 2]) * n0[i, 2]
+        gap[i] = g
+        t = adh_t[i]
+        if t == 0.0 or g >= delta:
+            continue
+        if g >= 0.0:
+            E -= t * (delta - g) * (delta - g) / (2.0 * delta)
+            slope = t * (delta - g) / delta
+        else:
+            E += -t * delta / 2.0 + t * g
+            slope = t
+        if want_grad:
+            for a in range(3):
+                grad[i, a] += slope * n0[i, a]
+    # kinetic friction, smoothed below eps (IPC's f0)
+    for e in range(f_pts.shape[0]):
+        p = f_pts[e]
+        u0 = x[p, 0] - xn[p, 0]
+        u1 = x[p, 1] - xn[p, 1]
+        u2 = x[p, 2] - xn[p, 2]
+        un = u0 * f_n[e, 0] + u1 * f_n[e, 1] + u2 * f_n[e, 2]
+        u0 -= un * f_n[e, 0]
+        u1 -= un * f_n[e, 1]
+        u2 -= un * f_n[e, 2]
+        y = np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+        eps = f_eps
+        if y < eps:
+            E += f_mu_lam[e] * (y * y / eps - y * y * y / (3.0 * eps * eps) + eps / 3.0)
+            f1 = 2.0 * y / eps - y * y / (eps * eps)
+        else:
+            E += f_mu_lam[e] * y
+            f1 = 1.0
+        if want_grad and y > 0.0:
+            s = f_mu_lam[e] * f1 / y
+            grad[p, 0] += s * u0
+            grad[p, 1] += s * u1
+            grad[p, 2] += s * u2
+    return E

@@ -84,6 +84,7 @@ from .base import Solver
 # held tangentially where it stuck (it may still lift off), held (a contact point away from the rim's band),
 # or pinned; and, for one iteration's system, free on the object and pressed on it (in its tangent plane).
 FREE, TANGENT, NORMAL, STUCK, PINNED = 0, 1, 2, 3, 4
+_NDOF = np.array([3, 2, 1, 0, 0], np.int64)  # moving coordinates by state: FREE, TANGENT, NORMAL, STUCK, PINNED
 FRICTION_SLIP_M_S = 2e-4  # kinetic friction is smoothed below this slip speed (a fifth of the sticking speed)
 STICK_SPEED_M_S = 1e-3  # a contact point that slid slower than this over a step sticks in the next
 ARMIJO = 1e-4
@@ -142,6 +143,11 @@ class NewtonEuler(Solver):
             self.grip_pts, self.grip_w = np.zeros(0, np.int64), np.zeros(0)
             self.grip_start = np.zeros(1, np.int64)
         self._build_pattern()
+        csr = self.bending if self.bending is not None else sp.csr_matrix((self.N, self.N))
+        self._bend_csr = (csr.indptr.astype(np.int64), csr.indices.astype(np.int64), csr.data.astype(float))
+        self._no_grad = np.zeros((0, 3))
+        self._no_groups = np.zeros(0)
+        self._gap_buffer = np.empty(self.N)
         self.adh_t = (m.adhesion_pa * np.asarray(m.area_m2) if m.has("adhesion") else np.zeros(self.N))
         self.clamp = np.asarray(self.forces.film_clamp_n, float)
         sol = m.scene["solver"]
@@ -198,6 +204,7 @@ class NewtonEuler(Solver):
                                        slot(self.sj, self.si)], axis=1)
         self._bend_slot = slot(br, bc)
         self._grip_slot = slot(grip_r, grip_c)
+        self._grip_row = grip_r
 
     # -- the potential ------------------------------------------------------------------------
     def _grip_values(self) -> np.ndarray:
@@ -205,7 +212,7 @@ class NewtonEuler(Solver):
         grip = self.forces.grip
         return self._grip_ww * grip.k[self._grip_group] if grip is not None else self._grip_ww
 
-    def _air_terms(self, x, want_grad):
+    def _air_terms(self, x, want_grad, gap=None):
         """The air's energy at x, its gradient (N, 3) and what the Hessian needs of it: per pocket
         Boyle's stiffness, the gradient pairs (for Woodbury) and the rim's stiffness per point.
 
@@ -217,7 +224,7 @@ class NewtonEuler(Solver):
         if a is None:
             return 0.0, None, None
         air = self.forces.air
-        d = a["d0"] + ((x - a["x0"]) * a["n0"]).sum(axis=1)
+        d = gap if gap is not None else a["d0"] + ((x - a["x0"]) * a["n0"]).sum(axis=1)
         vol, _, area_t = air.measure_on(a["tris"], a["tri_label"], a["M"], x, d, a["n0"])
         self._vol = vol
         valve, K, floor, sealed = self._valve, a["K"], a["floor"], a["sealed"]
@@ -244,55 +251,22 @@ class NewtonEuler(Solver):
             self.cost_s["gradient" if want_grad else "line search"] += time.perf_counter() - t0
 
     def _potential_terms(self, x, want_grad):
-        """Phi(x) and, if asked, its gradient (N, 3) and what the Hessian needs (:meth:`_potential`)."""
-        h, m = self._h, self.model
-        dx_hat = x - self._x_hat
-        step = x - self._xn
-        mass = self.mass
-        E = 0.5 * float((mass[:, None] * dx_hat * dx_hat).sum()) / (h * h)
-        E += 0.5 * float((self.drag[:, None] * step * step).sum()) / h
-        E -= float((mass[:, None] * x * self._gravity).sum())
-        grad = None
-        if want_grad:
-            grad = mass[:, None] * dx_hat / (h * h) + self.drag[:, None] * step / h - mass[:, None] * self._gravity
-            E += kernels.springs(x, self._xn, self.si, self.sj, self.rest, self.k, self.c, self.ratio, h, grad,
-                                 self.blocks, True)
-        else:
-            E += kernels.springs_energy(x, self._xn, self.si, self.sj, self.rest, self.k, self.c, self.ratio, h)
-        if self.bending is not None:
-            Kx = self.bending @ x
-            E += 0.5 * float((x * Kx).sum())
-            if want_grad:
-                grad += Kx
-        grip = self.forces.grip
-        if grip is not None:
-            r = grip.targets(self._heights) - grip.means(x)  # (Q, 3)
-            E += 0.5 * float((grip.k[:, None] * r * r).sum())
-            if want_grad:
-                grad[grip.points] -= (grip.weight * grip.k[grip.owner])[:, None] * r[grip.owner]
-        if self.contact:
-            g = self._gap(x)
-            if self.adh_t.any():
-                delta = m.capillary_range_m
-                gc = np.clip(g, None, delta)
-                # -t_0 A (delta - g)^2 / (2 delta) within the range, continued linearly below contact
-                inside = np.where(gc >= 0.0, -self.adh_t * (delta - gc) ** 2 / (2.0 * delta),
-                                  -self.adh_t * delta / 2.0 + self.adh_t * gc)
-                E += float(inside.sum())
-                if want_grad:
-                    slope = np.where(gc >= 0.0, self.adh_t * (delta - gc) / delta, self.adh_t) * (g < delta)
-                    grad += slope[:, None] * self._n0
-        air_E, air_g, air_h = self._air_terms(x, want_grad)
-        E += air_E
-        if want_grad and air_g is not None:
-            grad += air_g
+        """Phi(x) and, if asked, its gradient (N, 3) and what the Hessian needs (:meth:`_potential`): all but
+        the air in one compiled pass (kernels.potential), which also leaves the gaps for the air's volume."""
         fr = self._friction
-        if fr is not None and len(fr["pts"]):
-            ut, y = self._slip(x)
-            E += float((fr["mu_lam"] * _friction_f0(y, fr["eps"])).sum())
-            if want_grad:
-                grad[fr["pts"]] += self._friction_grad(ut, y)
+        grip = self.forces.grip
+        grad = np.empty_like(x) if want_grad else self._no_grad
+        gap = self._gap_buffer
+        E = kernels.potential(x, self._x_hat, self._xn, self.mass, self.drag, self._gravity, self._h, self.si, self.sj,
+                              self.rest, self.k, self.c, self.ratio, *self._bend_csr, self.grip_pts, self.grip_w,
+                              self.grip_start, grip.k if grip is not None else self._no_groups, self._grip_target,
+                              self._d0, self._n0, self.adh_t, self.model.capillary_range_m, fr["pts"], fr["n"],
+                              fr["mu_lam"], fr["eps"], want_grad, grad, self.blocks, gap)
+        air_E, air_g, air_h = self._air_terms(x, want_grad, gap)
+        E += air_E
         if want_grad:
+            if air_g is not None:
+                grad += air_g
             return E, grad, air_h
         return E
 
@@ -300,7 +274,7 @@ class NewtonEuler(Solver):
     def _frames(self, status):
         """Per point its number of moving coordinates (3 free, 2 sliding, 0 held), their first index in
         the reduced system, and the frame (rows: the coordinates' directions in space)."""
-        ndof = np.select([status == FREE, status == TANGENT, status == NORMAL], [3, 2, 1], 0).astype(np.int64)
+        ndof = _NDOF[status]
         dof = (np.cumsum(ndof) - ndof).astype(np.int64)
         frame = np.zeros((self.N, 3, 3))
         frame[:] = np.eye(3)
@@ -346,8 +320,9 @@ class NewtonEuler(Solver):
             H = fr["mu_lam"][:, None, None] * (iso[:, None, None] * P + (along - iso)[:, None, None]
                                                * uhat[:, :, None] * uhat[:, None, :])
             diag[pts] += H
-        H = kernels.block_values(len(self._indices), self._diag_slot, diag, self.si, self.sj, self._spring_slots,
-                                 self.blocks, self._bend_slot, self.bend[2], self._grip_slot, self._grip_values())
+        H = kernels.block_values(self._indptr, self._indices, ndof, self._diag_slot, diag, self.si, self.sj,
+                                 self._spring_slots, self.blocks, self._bend_slot, self.bend[0], self.bend[2],
+                                 self._grip_slot, self._grip_row, self._grip_values())
         rowptr, cols, vals = kernels.reduced_csr(self._indptr, self._indices, H, dof, ndof, frame, n_red)
         A = sp.csc_matrix((vals, cols, rowptr), shape=(n_red, n_red))  # symmetric: its CSR is its CSC
         rhs = np.empty(n_red)
@@ -533,7 +508,9 @@ class NewtonEuler(Solver):
         xn = state.x.copy()
         vn = state.v.copy()
         self._xn = xn
-        self._gravity = self.forces.gravity_m_s2  # with the control's body acceleration (Solver.step)
+        self._gravity = np.asarray(self.forces.gravity_m_s2, float)  # with the control's body acceleration (Solver.step)
+        grip = self.forces.grip
+        self._grip_target = grip.targets(self._heights) if grip is not None else np.zeros((0, 3))
         d, n = self.contact_geometry(state)
         if not self.contact:
             d, n = np.full(N, np.inf), np.tile([0.0, 0.0, 1.0], (N, 1))
