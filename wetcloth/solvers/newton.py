@@ -323,7 +323,7 @@ class NewtonEuler(Solver):
         H = kernels.block_values(self._indptr, self._indices, ndof, self._diag_slot, diag, self.si, self.sj,
                                  self._spring_slots, self.blocks, self._bend_slot, self.bend[0], self.bend[2],
                                  self._grip_slot, self._grip_row, self._grip_values())
-        rowptr, cols, vals = kernels.reduced_csr(self._indptr, self._indices, H, dof, ndof, frame, n_red)
+        rowptr, cols, vals = kernels.reduced_csr(self._indptr, self._indices, H, dof, ndof, frame, status == FREE, n_red)
         A = sp.csc_matrix((vals, cols, rowptr), shape=(n_red, n_red))  # symmetric: its CSR is its CSC
         rhs = np.empty(n_red)
         kernels.reduce(-grad, dof, ndof, frame, rhs)
