@@ -213,8 +213,8 @@ def potential(x, x_hat, xn, mass, drag, gravity, h, si, sj, rest, k, c, ratio,
     """Phi(x) less the air's energy: inertia and drag, gravity, the springs and their damping (with their
     blocks, :func:`springs`), bending (its CSR matrix on each coordinate), the grip (each group's spring
     k_q / 2 |target - sum_i w_i x_i|^2), the film's adhesion on the gap over the tangent planes (written into
-    ``gap``) and kinetic friction mu_k F_n f0(|u_t|) at the friction points. Adds the gradient to ``grad``
-    (zeroed here) if ``want_grad``."""
+    ``gap``) and kinetic friction mu_k F_n f0(|u_t|) at the friction points. Writes the gradient into
+    ``grad`` (every entry) if ``want_grad``."""
     N = x.shape[0]
     inv_h2 = 1.0 / (h * h)
     E_in = 0.0

@@ -39,8 +39,8 @@ Contact and Coulomb friction (eq. 3.4, 3.5), as projected Newton on bound constr
   last step (as incremental potential contact does: Li et al. 2020), smoothed below a
   slip speed of ``FRICTION_SLIP_M_S`` so that its potential is smooth; it sticks again in
   the next step if it slid slower than ``STICK_SPEED_M_S``. A held point that an iterate lifts
-  off the object is free at once; landing again within the step, it slides free of friction
-  until the step ends (the peel front does this: measured, with the exact alternatives tried,
+  off the object is free at once, and may end the converged step back on the object, slid
+  free of friction (the peel front does this: measured, with the exact alternatives tried,
   in docs/model.md, "Known limits"). The smoothing is stiff (mu_k F_n
   over a few micrometres of slip), so a point that slid starts the step at no slip: started
   at its inertial prediction, a point that is to stop overshoots zero slip, where the cone
