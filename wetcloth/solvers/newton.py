@@ -637,7 +637,9 @@ class NewtonEuler(Solver):
         vt = v - (v * self._n0).sum(axis=1)[:, None] * self._n0
         speed_t = np.sqrt((vt * vt).sum(axis=1))
         fixed = ((status == STUCK) | (status == NORMAL)) & on_now
-        # Friction's normal force (eq. 3.4): the reaction of a held point, the load a moving one felt.
+        # Friction's normal force (eq. 3.4) at the step's end: the reaction plus the clamp. A held point's
+        # friction is its tangential reaction; a sliding one's used its lagged load, so measuring it against
+        # the normal force it has now checks that lag against Coulomb's bound too.
         fn_now = np.where(fixed, np.maximum(lam_now, 0.0) + self.clamp, 0.0)
         ft_now = np.zeros(N)
         if fixed.any():
@@ -646,7 +648,7 @@ class NewtonEuler(Solver):
         fr = self._friction
         if len(fr["pts"]):
             ft_now[fr["pts"]] = fr["mu_lam"] * _friction_f1(self._slip(x)[1], fr["eps"])
-            fn_now[fr["pts"]] = load[fr["pts"]]
+            fn_now[fr["pts"]] = np.maximum(lam_now[fr["pts"]], 0.0) + self.clamp[fr["pts"]]
         stuck_now = on_now & (speed_t < STICK_SPEED_M_S)
         if stuck_now.any():
             ratio = ft_now[stuck_now] / np.maximum(mu_s * fn_now[stuck_now], 1e-300)
