@@ -30,7 +30,6 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -78,20 +77,18 @@ def superlu(spec):
 
 
 def banded(A):
-    p = reverse_cuthill_mckee(A.tocsr(), symmetric_mode=True)
-    B = A[p][:, p].tocoo()
-    bw = int(np.abs(B.row - B.col).max())
-    ab = np.zeros((bw + 1, A.shape[0]))
-    up = B.row <= B.col
-    ab[bw + B.row[up] - B.col[up], B.col[up]] = B.data[up]
-    return p, sla.cholesky_banded(ab)
+    """newton's own band factor (wetcloth.solvers.newton._BandedCholesky), whatever the band's width."""
+    from wetcloth.solvers import newton
+
+    keep, newton.BAND_MAX_FLOP = newton.BAND_MAX_FLOP, float("inf")
+    try:
+        return newton._BandedCholesky.of(A)
+    finally:
+        newton.BAND_MAX_FLOP = keep
 
 
 def banded_solve(f, b):
-    p, c = f
-    y = np.empty_like(b)
-    y[p] = sla.cho_solve_banded((c, False), b[p])
-    return y
+    return f.solve(b)
 
 
 def cholmod():
@@ -144,9 +141,10 @@ def measure(kept) -> list[list]:
             res.append(np.linalg.norm(A @ x - b) / np.linalg.norm(b))
         rows.append([name, dofs, nnz, 1e3 * statistics.median(s_t), 1e3 * statistics.median(v_t), "–", max(res)])
 
-    direct("SciPy SuperLU, minimum degree on A + A^T (newton's)", *superlu("MMD_AT_PLUS_A"))
+    direct("SciPy SuperLU, minimum degree on A + A^T (newton's where the band is wide)", *superlu("MMD_AT_PLUS_A"))
     direct("SciPy SuperLU, COLAMD", *superlu("COLAMD"))
-    direct("banded Cholesky after reverse Cuthill-McKee (SciPy)", banded, banded_solve)
+    direct("banded Cholesky after reverse Cuthill-McKee (LAPACK dpbtrf; newton's where the band is narrow)", banded,
+           banded_solve)
     try:
         direct("CHOLMOD (cholespy)", *cholmod())
     except ImportError:

@@ -303,3 +303,24 @@ def potential(x, x_hat, xn, mass, drag, gravity, h, si, sj, rest, k, c, ratio,
             grad[p, 1] += s * u1
             grad[p, 2] += s * u2
     return E
+
+
+@_jit
+def lower_band(indptr, indices, data, rank):
+    """A symmetric CSR matrix, its rows and columns renumbered by ``rank`` (old index -> new), in LAPACK's
+    lower band storage: ab[i - j, j] = A'[i, j] for i >= j, ab of (bandwidth + 1, n)."""
+    n = indptr.shape[0] - 1
+    bw = 0
+    for r in range(n):
+        for e in range(indptr[r], indptr[r + 1]):
+            d = abs(rank[r] - rank[indices[e]])
+            if d > bw:
+                bw = d
+    ab = np.zeros((bw + 1, n))
+    for r in range(n):
+        i = rank[r]
+        for e in range(indptr[r], indptr[r + 1]):
+            j = rank[indices[e]]
+            if i >= j:
+                ab[i - j, j] += data[e]
+    return ab

@@ -60,9 +60,10 @@ flows) and its energy continues linearly; gaps and normals follow each point's t
 plane at its nearest surface point (exact over a plane), with one exact projection onto
 the object at the end.
 
-The linear system over the moving coordinates is factored by SuperLU (a symmetric
-fill-reducing order); its factor preconditions conjugate gradients for the next solves
-while the coordinates stay the same.
+The linear system over the moving coordinates is factored as a band, by LAPACK's blocked
+Cholesky after the reverse Cuthill-McKee order, where the band is narrow (BAND_MAX_FLOP), and
+by SuperLU (a symmetric fill-reducing order) beyond; the factor preconditions conjugate
+gradients for the next solves while the coordinates stay the same.
 """
 
 from __future__ import annotations
@@ -73,6 +74,8 @@ import time
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.linalg.lapack import dpbtrf, dpbtrs
+from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ..forces.contact import update_touching
 from ..forces.pressure import _air_energy_j
@@ -93,6 +96,12 @@ PCG_MAX_ITERATIONS = 8  # ...within this many iterations, or the system is facto
 BAND_RINGS = 1  # contact points within this many rings of a moving one move too (the rim's band)
 UPDATE_MOVE_M = 1e-4  # once an iteration moves no point further than this, held points past their cone slide
 MAX_HALVINGS = 30
+# A reduced system is factored as a band (LAPACK) where n b^2, its band Cholesky's work, is at most this, and
+# by SuperLU beyond: a large moving region's band grows with its width, SuperLU's fill more slowly. Measured
+# on one_pinch's systems (n unknowns, bandwidth b after reverse Cuthill-McKee), band against SuperLU:
+# n 488, b 100: 0.7 against 1.4 ms; n 1654, b 207: 3.4 against 8.5; n 5652, b 360 (n b^2 = 7.3e8): 24
+# against 48; n 5520, b 543 (1.6e9): 69 against 41; n 5766, b 694 (2.8e9): 99 against 66.
+BAND_MAX_FLOP = 1e9
 COST_PARTS = ("pockets", "gradient", "assembly", "factorisation", "solves", "line search", "other")
 
 
@@ -104,6 +113,34 @@ def _friction_f0(y: np.ndarray, eps: float) -> np.ndarray:
 def _friction_f1(y: np.ndarray, eps: float) -> np.ndarray:
     """f0's derivative, the friction force's share of mu F_n: 2 y / eps - y^2 / eps^2 below eps, 1 above."""
     return np.where(y < eps, 2.0 * y / eps - y * y / (eps * eps), 1.0)
+
+
+class _BandedCholesky:
+    """The Cholesky factor of a symmetric positive definite matrix in band storage, its rows and columns in
+    the reverse Cuthill-McKee order; ``solve`` takes a vector or a matrix of right-hand sides, as SuperLU's."""
+
+    def __init__(self, order, band):
+        self.order, self.band = order, band
+
+    @classmethod
+    def of(cls, A):
+        """The factor of ``A``, or None where its band would cost more than BAND_MAX_FLOP (or ``A`` is not
+        positive definite)."""
+        A = sp.csr_matrix((A.data, A.indices, A.indptr), shape=A.shape)  # symmetric: its CSC is its CSR
+        order = reverse_cuthill_mckee(A, symmetric_mode=True)
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order), dtype=order.dtype)
+        ab = kernels.lower_band(A.indptr, A.indices, A.data, rank.astype(np.int64))
+        if A.shape[0] * ab.shape[0] ** 2 > BAND_MAX_FLOP:
+            return None
+        c, info = dpbtrf(ab, lower=1, overwrite_ab=1)
+        return cls(order, c) if info == 0 else None
+
+    def solve(self, b):
+        y, info = dpbtrs(self.band, b[self.order], lower=1)
+        out = np.empty_like(y)
+        out[self.order] = y
+        return out
 
 
 class NewtonEuler(Solver):
@@ -356,11 +393,14 @@ class NewtonEuler(Solver):
 
     @staticmethod
     def _lu(A):
-        """The sparse LU of a reduced matrix, with a symmetric fill-reducing order."""
-        return spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        """A factor of a reduced matrix (symmetric positive definite): a banded Cholesky after the reverse
+        Cuthill-McKee order where the band is narrow enough (LAPACK's blocked dpbtrf, about twice as fast as
+        SuperLU on these systems), else SuperLU's LU with a symmetric fill-reducing order."""
+        return _BandedCholesky.of(A) or spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                                   options={"SymmetricMode": True})
 
     def __getstate__(self):
-        # SuperLU's factor does not pickle: keep the matrix it factored and factor it again on loading,
+        # A SuperLU factor does not pickle: keep the matrix it factored and factor it again on loading,
         # so a simulation sent to a worker or saved goes on exactly as it would have here.
         state = self.__dict__.copy()
         if self._factor is not None:
