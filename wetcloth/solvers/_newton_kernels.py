@@ -306,16 +306,22 @@ def potential(x, x_hat, xn, mass, drag, gravity, h, si, sj, rest, k, c, ratio,
 
 
 @_jit
-def lower_band(indptr, indices, data, rank):
-    """A symmetric CSR matrix, its rows and columns renumbered by ``rank`` (old index -> new), in LAPACK's
-    lower band storage: ab[i - j, j] = A'[i, j] for i >= j, ab of (bandwidth + 1, n)."""
-    n = indptr.shape[0] - 1
+def bandwidth(indptr, indices, rank):
+    """The bandwidth of a CSR matrix's pattern with its rows and columns renumbered by ``rank`` (old -> new)."""
     bw = 0
-    for r in range(n):
+    for r in range(indptr.shape[0] - 1):
         for e in range(indptr[r], indptr[r + 1]):
             d = abs(rank[r] - rank[indices[e]])
             if d > bw:
                 bw = d
+    return bw
+
+
+@_jit
+def lower_band(indptr, indices, data, rank, bw):
+    """A symmetric CSR matrix, its rows and columns renumbered by ``rank`` (old index -> new), in LAPACK's
+    lower band storage: ab[i - j, j] = A'[i, j] for i >= j, ab of (bw + 1, n), bw its :func:`bandwidth`."""
+    n = indptr.shape[0] - 1
     ab = np.zeros((bw + 1, n))
     for r in range(n):
         i = rank[r]

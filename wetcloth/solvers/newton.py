@@ -130,10 +130,11 @@ class _BandedCholesky:
         order = reverse_cuthill_mckee(A, symmetric_mode=True)
         rank = np.empty_like(order)
         rank[order] = np.arange(len(order), dtype=order.dtype)
-        ab = kernels.lower_band(A.indptr, A.indices, A.data, rank.astype(np.int64))
-        if A.shape[0] * ab.shape[0] ** 2 > BAND_MAX_FLOP:
+        rank = rank.astype(np.int64)
+        bw = kernels.bandwidth(A.indptr, A.indices, rank)
+        if A.shape[0] * float(bw + 1) ** 2 > BAND_MAX_FLOP:
             return None
-        c, info = dpbtrf(ab, lower=1, overwrite_ab=1)
+        c, info = dpbtrf(kernels.lower_band(A.indptr, A.indices, A.data, rank, bw), lower=1, overwrite_ab=1)
         return cls(order, c) if info == 0 else None
 
     def solve(self, b):
