@@ -44,11 +44,11 @@ RESOLUTIONS = (10, 12, 16, 20, 25, 30, 40, 50)
 # Wall seconds per simulated second of the default scene (one_pinch, pulled as in the app), per
 # integrator at its defaults and resolution, measured headless with
 # `python -m wetcloth_app.measure_cost` on the 2-core development machine (newton: 1.5 s simulated
-# on the quiet machine, the same to 0.03 with the other core busy; xpbd: mean of two runs of 0.3 s on the quiet machine; implicit and
+# on the quiet machine; xpbd: mean of two runs of 0.3 s on the quiet machine; implicit and
 # symplectic with the machine shared, so on the slow side). The app's
 # default resolution is chosen from it (realtime_resolution): re-measure it, and the default follows.
 MEASURED_COST_S_PER_S: dict[str, dict[int, float]] = {
-    "newton": {10: 0.32, 12: 0.34, 16: 0.43, 20: 0.82, 25: 1.14, 30: 3.06, 40: 6.45, 50: 14.14},
+    "newton": {10: 0.29, 12: 0.30, 16: 0.37, 20: 0.60, 25: 0.82, 30: 2.12, 40: 4.33, 50: 9.42},
     "xpbd": {10: 0.52, 12: 0.75, 16: 1.39, 20: 2.18, 25: 3.20, 30: 4.70, 40: 8.16, 50: 12.88},
     "implicit": {10: 5.4, 12: 4.7, 16: 9.5, 20: 17.1},
     "symplectic": {10: 24.9, 12: 31.5, 16: 50.7, 20: 72.0},
