@@ -1,5 +1,12 @@
 """Shared helpers for the physics tests."""
 
+import os
+
+# One BLAS thread per test process: the suite runs a worker per core, and OpenBLAS's threads, spinning
+# beside the other worker's, made newton's band Cholesky six times slower (3.2 -> 18.8 ms a factorisation
+# at 1654 unknowns with two processes on the two cores). Set before numpy loads OpenBLAS.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import math
 
 import numpy as np
