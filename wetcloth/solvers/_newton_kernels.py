@@ -148,10 +148,10 @@ def block_values(indptr, indices, ndof, diag_slot, diag, si, sj, spring_slots, b
 
 
 @_jit
-def reduced_csr(indptr, indices, H, dof, ndof, frame, identity, n_red):
+def reduced_csr(indptr, indices, H, dof, ndof, frame, n_red):
     """The reduced system as CSR (symmetric, so also its CSC): each moving point's rows, with the blocks
-    F_i H_ij F_j^T of its moving neighbours j in column order, the frames' first ndof rows (``identity``:
-    the points whose frame is the identity, whose blocks are copied)."""
+    F_i H_ij F_j^T of its moving neighbours j in column order, the frames' first ndof rows (a free point,
+    three coordinates, has the identity as its frame: its blocks are copied)."""
     N = dof.shape[0]
     rowptr = np.zeros(n_red + 1, np.int32)
     for i in range(N):
@@ -178,7 +178,7 @@ def reduced_csr(indptr, indices, H, dof, ndof, frame, identity, n_red):
             kj = ndof[j]
             if kj == 0:
                 continue
-            if ki == 3 and kj == 3 and identity[i] and identity[j]:  # two free points: the block itself
+            if ki == 3 and kj == 3:  # two free points: the block itself
                 for p in range(3):
                     base = rowptr[dof[i] + p] + fill[p]
                     for q in range(3):

@@ -105,13 +105,9 @@ BAND_MAX_FLOP = 1e9
 COST_PARTS = ("pockets", "gradient", "assembly", "factorisation", "solves", "line search", "other")
 
 
-def _friction_f0(y: np.ndarray, eps: float) -> np.ndarray:
-    """IPC's smoothed |u| (Li et al. 2020): y^2 / eps - y^3 / (3 eps^2) + eps / 3 below eps, y above."""
-    return np.where(y < eps, y * y / eps - y**3 / (3.0 * eps * eps) + eps / 3.0, y)
-
-
 def _friction_f1(y: np.ndarray, eps: float) -> np.ndarray:
-    """f0's derivative, the friction force's share of mu F_n: 2 y / eps - y^2 / eps^2 below eps, 1 above."""
+    """The derivative of IPC's smoothed |u|, f0 (Li et al. 2020; the potential's, kernels.potential): the
+    friction force's share of mu F_n, 2 y / eps - y^2 / eps^2 below eps, 1 above."""
     return np.where(y < eps, 2.0 * y / eps - y * y / (eps * eps), 1.0)
 
 
@@ -128,9 +124,8 @@ class _BandedCholesky:
         positive definite)."""
         A = sp.csr_matrix((A.data, A.indices, A.indptr), shape=A.shape)  # symmetric: its CSC is its CSR
         order = reverse_cuthill_mckee(A, symmetric_mode=True)
-        rank = np.empty_like(order)
-        rank[order] = np.arange(len(order), dtype=order.dtype)
-        rank = rank.astype(np.int64)
+        rank = np.empty(len(order), np.int64)
+        rank[order] = np.arange(len(order))
         bw = kernels.bandwidth(A.indptr, A.indices, rank)
         if A.shape[0] * float(bw + 1) ** 2 > BAND_MAX_FLOP:
             return None
@@ -361,7 +356,7 @@ class NewtonEuler(Solver):
         H = kernels.block_values(self._indptr, self._indices, ndof, self._diag_slot, diag, self.si, self.sj,
                                  self._spring_slots, self.blocks, self._bend_slot, self.bend[0], self.bend[2],
                                  self._grip_slot, self._grip_row, self._grip_values())
-        rowptr, cols, vals = kernels.reduced_csr(self._indptr, self._indices, H, dof, ndof, frame, status == FREE, n_red)
+        rowptr, cols, vals = kernels.reduced_csr(self._indptr, self._indices, H, dof, ndof, frame, n_red)
         A = sp.csc_matrix((vals, cols, rowptr), shape=(n_red, n_red))  # symmetric: its CSR is its CSC
         rhs = np.empty(n_red)
         kernels.reduce(-grad, dof, ndof, frame, rhs)
