@@ -330,3 +330,87 @@ def lower_band(indptr, indices, data, rank, bw):
             if i >= j:
                 ab[i - j, j] += data[e]
     return ab
+
+
+@_jit
+def diagonal_blocks(ndof, mass, drag, h, rim_k, n0, f_pts, f_n, f_mu_lam, f_eps, x, xn, diag):
+    """The moving points' diagonal blocks of the projected Hessian that no element shares: inertia and
+    drag (m / h^2 + b / h) I, the rim ramp's positive part k n n^T (``rim_k`` empty without air) and
+    kinetic friction's, mu_k F_n (f1(y) / y (I - n n^T) + (f1'(y) - f1(y) / y) t t^T) for slip y along
+    t (f1(y) / y -> 2 / eps at no slip, the smoothing's curvature; :func:`potential`'s f0)."""
+    for i in range(ndof.shape[0]):
+        if ndof[i] == 0:
+            continue
+        s = mass[i] / (h * h) + drag[i] / h
+        for p in range(3):
+            for q in range(3):
+                diag[i, p, q] = s if p == q else 0.0
+        if rim_k.shape[0] and rim_k[i] > 0.0:
+            for p in range(3):
+                for q in range(3):
+                    diag[i, p, q] += rim_k[i] * n0[i, p] * n0[i, q]
+    for e in range(f_pts.shape[0]):
+        i = f_pts[e]
+        if ndof[i] == 0:
+            continue
+        u = np.empty(3)
+        for a in range(3):
+            u[a] = x[i, a] - xn[i, a]
+        un = u[0] * f_n[e, 0] + u[1] * f_n[e, 1] + u[2] * f_n[e, 2]
+        for a in range(3):
+            u[a] -= un * f_n[e, a]
+        y = np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+        if y < f_eps:
+            f1 = 2.0 * y / f_eps - y * y / (f_eps * f_eps)
+            df1 = 2.0 / f_eps - 2.0 * y / (f_eps * f_eps)
+        else:
+            f1 = 1.0
+            df1 = 0.0
+        iso = f1 / y if y > 0.0 else 2.0 / f_eps
+        along = (df1 - iso) / (y * y) if y > 0.0 else 0.0
+        ml = f_mu_lam[e]
+        for p in range(3):
+            for q in range(3):
+                P = (1.0 if p == q else 0.0) - f_n[e, p] * f_n[e, q]
+                diag[i, p, q] += ml * (iso * P + along * u[p] * u[q])
+
+
+@_jit
+def layout(status, order, ndof_of, tangent_frames, n0, ndof, dof, frame):
+    """Each point's number of moving coordinates (``ndof_of`` by state), their first index in the reduced
+    system, numbered along ``order`` (every point once, in a band-narrowing order, so that the system
+    needs no permutation), and their frame (zero for a point that does not move): the identity for a free point, the tangent frame (t1, t2, n) for one
+    moving in the object's tangent plane, the normal first for one moving along it only."""
+    TANGENT, NORMAL = 1, 2
+    k = 0
+    for o in range(order.shape[0]):
+        i = order[o]
+        nd = ndof_of[status[i]]
+        ndof[i] = nd
+        dof[i] = k
+        k += nd
+        st = status[i]
+        for p in range(3):
+            for q in range(3):
+                if nd == 0:
+                    frame[i, p, q] = 0.0
+                elif st == TANGENT:
+                    frame[i, p, q] = tangent_frames[i, p, q]
+                elif st == NORMAL:
+                    frame[i, p, q] = n0[i, q] if p == 0 else 0.0
+                else:
+                    frame[i, p, q] = 1.0 if p == q else 0.0
+    return k
+
+
+@_jit
+def matvec(rowptr, cols, vals, v):
+    """A CSR matrix times a vector."""
+    n = rowptr.shape[0] - 1
+    out = np.empty(n)
+    for r in range(n):
+        s = 0.0
+        for e in range(rowptr[r], rowptr[r + 1]):
+            s += vals[e] * v[cols[e]]
+        out[r] = s
+    return out

@@ -112,27 +112,39 @@ def _friction_f1(y: np.ndarray, eps: float) -> np.ndarray:
 
 
 class _BandedCholesky:
-    """The Cholesky factor of a symmetric positive definite matrix in band storage, its rows and columns in
-    the reverse Cuthill-McKee order; ``solve`` takes a vector or a matrix of right-hand sides, as SuperLU's."""
+    """The Cholesky factor of a symmetric positive definite matrix in band storage, its rows and columns
+    renumbered by ``order`` (None: as they are); ``solve`` takes a vector or a matrix of right-hand sides,
+    as SuperLU's."""
 
     def __init__(self, order, band):
         self.order, self.band = order, band
 
     @classmethod
     def of(cls, A):
-        """The factor of ``A``, or None where its band would cost more than BAND_MAX_FLOP (or ``A`` is not
-        positive definite)."""
+        """The factor of a sparse ``A`` in the reverse Cuthill-McKee order, or None where its band would cost
+        more than BAND_MAX_FLOP (or ``A`` is not positive definite)."""
         A = sp.csr_matrix((A.data, A.indices, A.indptr), shape=A.shape)  # symmetric: its CSC is its CSR
         order = reverse_cuthill_mckee(A, symmetric_mode=True)
         rank = np.empty(len(order), np.int64)
         rank[order] = np.arange(len(order))
-        bw = kernels.bandwidth(A.indptr, A.indices, rank)
-        if A.shape[0] * float(bw + 1) ** 2 > BAND_MAX_FLOP:
+        return cls._of(A.indptr, A.indices, A.data, rank, order)
+
+    @classmethod
+    def of_ordered(cls, rowptr, cols, vals):
+        """:meth:`of` for a CSR system already numbered in a band-narrowing order (newton's are)."""
+        return cls._of(rowptr, cols, vals, np.arange(len(rowptr) - 1), None)
+
+    @classmethod
+    def _of(cls, indptr, indices, data, rank, order):
+        bw = kernels.bandwidth(indptr, indices, rank)
+        if (len(indptr) - 1) * float(bw + 1) ** 2 > BAND_MAX_FLOP:
             return None
-        c, info = dpbtrf(kernels.lower_band(A.indptr, A.indices, A.data, rank, bw), lower=1, overwrite_ab=1)
+        c, info = dpbtrf(kernels.lower_band(indptr, indices, data, rank, bw), lower=1, overwrite_ab=1)
         return cls(order, c) if info == 0 else None
 
     def solve(self, b):
+        if self.order is None:
+            return dpbtrs(self.band, b, lower=1)[0]
         y, info = dpbtrs(self.band, b[self.order], lower=1)
         out = np.empty_like(y)
         out[self.order] = y
@@ -195,6 +207,7 @@ class NewtonEuler(Solver):
         self.last_dofs = 0
         # Where a step's wall time goes (s, summed over the run): wetcloth bench speed reports the split.
         self.cost_s = dict.fromkeys(COST_PARTS, 0.0)
+        self._order, self._order_of = None, None  # the points' order for the system (_point_order)
         self._factor = None  # the last factor of the reduced system, reused to precondition the next solves
         self.factorisations = 0
         self.pcg_iterations = 0
@@ -221,6 +234,7 @@ class NewtonEuler(Solver):
         P = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(N, N))
         P.sum_duplicates()
         P.sort_indices()
+        self._pattern = P
         self._indptr, self._indices = P.indptr.astype(np.int64), P.indices.astype(np.int64)
         key = self._indptr  # slot of (r, c): its position in row r
 
@@ -304,60 +318,48 @@ class NewtonEuler(Solver):
         return E
 
     # -- the linear system ----------------------------------------------------------------------
-    def _frames(self, status):
-        """Per point its number of moving coordinates (3 free, 2 sliding, 0 held), their first index in
-        the reduced system, and the frame (rows: the coordinates' directions in space)."""
-        ndof = _NDOF[status]
-        dof = (np.cumsum(ndof) - ndof).astype(np.int64)
-        frame = np.zeros((self.N, 3, 3))
-        frame[:] = np.eye(3)
-        sl = np.flatnonzero(status == TANGENT)
-        if len(sl):
-            frame[sl] = self._tangent_frames[sl]
-        nl = np.flatnonzero(status == NORMAL)
-        if len(nl):
-            frame[nl, 0] = self._n0[nl]
-        return ndof, dof, frame
+    def _layout(self, status):
+        """Per point its number of moving coordinates (3 free, 2 in the tangent plane, 1 along the normal,
+        0 held), their first index in the reduced system (numbered in :meth:`_point_order`, so that the
+        system's band is narrow as it stands), the frame (rows: the coordinates' directions in space), and
+        the number of coordinates."""
+        ndof, dof = np.empty(self.N, np.int64), np.empty(self.N, np.int64)
+        frame = np.empty((self.N, 3, 3))
+        n_red = kernels.layout(status, self._point_order(_NDOF[status] > 0), _NDOF, self._tangent_frames,
+                               self._n0, ndof, dof, frame)
+        return ndof, dof, frame, n_red
+
+    def _point_order(self, moving):
+        """Every point once: the moving ones in the reverse Cuthill-McKee order of their pattern (springs,
+        bending, grip), the rest after. Kept within a step while the moving points stay among those it was
+        made for; a point joining them orders them afresh."""
+        if self._order_of is not None and not (moving & ~self._order_of).any():
+            return self._order
+        idx = np.flatnonzero(moving)
+        sub = reverse_cuthill_mckee(self._pattern[idx][:, idx], symmetric_mode=True) if len(idx) else idx
+        self._order = np.concatenate([idx[sub], np.flatnonzero(~moving)]).astype(np.int64)
+        self._order_of = moving.copy()
+        return self._order
 
     def _direction(self, grad, air_h, status, x):
         """The Newton direction (N, 3): the projected Hessian's system over the moving coordinates."""
         t_assembly = time.perf_counter()
-        ndof, dof, frame = self._frames(status)
-        n_red = int(ndof.sum())
+        ndof, dof, frame, n_red = self._layout(status)
         self.last_dofs = n_red
         if n_red == 0:
             return np.zeros_like(x)
-        h = self._h
-        diag = np.zeros((self.N, 3, 3))
-        diag[:] = np.eye(3)
-        diag *= (self.mass / (h * h) + self.drag / h)[:, None, None]
         stiff = grads = None
+        rim_k = self._no_groups
         if air_h is not None:
             stiff, grads, rim_k = air_h
-            a = self._air
-            pts = np.flatnonzero(rim_k > 0)
-            if len(pts):
-                nn = a["n0"][pts]
-                diag[pts] += rim_k[pts, None, None] * nn[:, :, None] * nn[:, None, :]
         fr = self._friction
-        if fr is not None and len(fr["pts"]):
-            pts, nrm = fr["pts"], fr["n"]
-            ut, y = self._slip(x)
-            eps = fr["eps"]
-            f1 = _friction_f1(y, eps)
-            df1 = np.where(y < eps, 2.0 / eps - 2.0 * y / (eps * eps), 0.0)
-            uhat = ut / np.maximum(y, 1e-300)[:, None]
-            iso = np.where(y > 0, f1 / np.maximum(y, 1e-300), 2.0 / eps)  # f1(y) / y -> 2 / eps at y = 0
-            P = np.eye(3)[None] - nrm[:, :, None] * nrm[:, None, :]
-            along = np.where(y > 0, df1, 0.0)
-            H = fr["mu_lam"][:, None, None] * (iso[:, None, None] * P + (along - iso)[:, None, None]
-                                               * uhat[:, :, None] * uhat[:, None, :])
-            diag[pts] += H
+        diag = np.empty((self.N, 3, 3))
+        kernels.diagonal_blocks(ndof, self.mass, self.drag, self._h, rim_k, self._n0, fr["pts"], fr["n"],
+                                fr["mu_lam"], fr["eps"], x, self._xn, diag)
         H = kernels.block_values(self._indptr, self._indices, ndof, self._diag_slot, diag, self.si, self.sj,
                                  self._spring_slots, self.blocks, self._bend_slot, self.bend[0], self.bend[2],
                                  self._grip_slot, self._grip_row, self._grip_values())
-        rowptr, cols, vals = kernels.reduced_csr(self._indptr, self._indices, H, dof, ndof, frame, n_red)
-        A = sp.csc_matrix((vals, cols, rowptr), shape=(n_red, n_red))  # symmetric: its CSR is its CSC
+        A = kernels.reduced_csr(self._indptr, self._indices, H, dof, ndof, frame, n_red)  # CSR (rowptr, cols, vals)
         rhs = np.empty(n_red)
         kernels.reduce(-grad, dof, ndof, frame, rhs)
         # Each sealed pocket's Boyle term, rank one in reduced coordinates: s_k u_k u_k^T.
@@ -380,7 +382,7 @@ class NewtonEuler(Solver):
         self.cost_s["assembly"] += time.perf_counter() - t_assembly
         z = None
         if self._factor is not None:
-            z = self._pcg(A, U, s_k, rhs, self._factor, ndof, frame)
+            z = self._pcg(A, U, s_k, rhs, self._factor, ndof, dof, frame)
         if z is None:
             z = self._factorise_and_solve(A, U, s_k, rhs, ndof, dof, frame)
         out = np.empty_like(x)
@@ -389,11 +391,15 @@ class NewtonEuler(Solver):
 
     @staticmethod
     def _lu(A):
-        """A factor of a reduced matrix (symmetric positive definite): a banded Cholesky after the reverse
-        Cuthill-McKee order where the band is narrow enough (LAPACK's blocked dpbtrf, about twice as fast as
-        SuperLU on these systems), else SuperLU's LU with a symmetric fill-reducing order."""
-        return _BandedCholesky.of(A) or spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                                                   options={"SymmetricMode": True})
+        """A factor of a reduced matrix (symmetric positive definite, CSR (rowptr, cols, vals) numbered in
+        the points' reverse Cuthill-McKee order): a banded Cholesky where the band is narrow enough (LAPACK's
+        blocked dpbtrf, about twice as fast as SuperLU on these systems), else SuperLU's LU with a symmetric
+        fill-reducing order."""
+        rowptr, cols, vals = A
+        n = len(rowptr) - 1
+        return _BandedCholesky.of_ordered(rowptr, cols, vals) or spla.splu(
+            sp.csc_matrix((vals, cols, rowptr), shape=(n, n)), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+            options={"SymmetricMode": True})  # symmetric: its CSR is its CSC
 
     def __getstate__(self):
         # A SuperLU factor does not pickle: keep the matrix it factored and factor it again on loading,
@@ -423,17 +429,18 @@ class NewtonEuler(Solver):
             Z = lu.solve(U)
             Cinv = np.linalg.inv(np.diag(1.0 / s_k) + U.T @ Z)
             z = z - Z @ (Cinv @ (U.T @ z))
-        self._factor = {"n": A.shape[0], "ndof": ndof.copy(), "dof": dof.copy(), "frame": frame.copy(), "lu": lu,
+        self._factor = {"n": len(A[0]) - 1, "ndof": ndof.copy(), "dof": dof.copy(), "frame": frame.copy(), "lu": lu,
                         "A": A, "U": U, "Z": Z, "Cinv": Cinv}
         self.cost_s["solves"] += time.perf_counter() - t1
         return z
 
-    def _pcg(self, A, U, s_k, rhs, f, ndof, frame):
+    def _pcg(self, A, U, s_k, rhs, f, ndof, dof, frame):
         """Conjugate gradients on (A + U S U^T) z = rhs, preconditioned with an earlier factor of the same
         coordinates (with its own rank-one terms); None if the coordinates differ or it does not reach
         PCG_RTOL in PCG_MAX_ITERATIONS (the caller factors afresh)."""
         lu, Z, Cinv, U0 = f["lu"], f["Z"], f["Cinv"], f["U"]
-        if f["n"] != A.shape[0] or not (np.array_equal(f["ndof"], ndof) and np.array_equal(f["frame"], frame)):
+        if f["n"] != len(A[0]) - 1 or not (np.array_equal(f["ndof"], ndof) and np.array_equal(f["dof"], dof)
+                                           and np.array_equal(f["frame"], frame)):
             return None
 
         def precond(r):
@@ -443,7 +450,7 @@ class NewtonEuler(Solver):
             return y
 
         def op(v):
-            out = A @ v
+            out = kernels.matvec(*A, v)
             if len(s_k):
                 out = out + U @ (s_k * (U.T @ v))
             return out
@@ -583,6 +590,7 @@ class NewtonEuler(Solver):
         status = np.where(moving, np.where(on & self.stuck, NORMAL, FREE), STUCK).astype(np.int8)
         status[self.pinned] = PINNED
         self._tangent_frames = self._make_frames(self._n0)
+        self._order_of = None  # the points' order for the system, made afresh for this step's moving points
         anchor = xn - np.where(on, self._d0, 0.0)[:, None] * self._n0  # on the surface
         load = np.where(on & ~self.stuck, self.load, 0.0)
         mu = np.full(N, m.friction_kinetic)
