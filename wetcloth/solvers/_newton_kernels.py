@@ -15,37 +15,44 @@ _jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
-def _spring_state(x, xn, i, j, rest_s, k_s, ratio):
-    """Spring (i, j) at ``x``: its vector d = x_j - x_i, its length, its length at the step's start ``xn``,
-    its stretch and its stiffness (k in tension, ratio k in compression)."""
+def _spring_state(x, i, j, rest_s, k_s, ratio):
+    """Spring (i, j) at ``x``: its vector d = x_j - x_i, its length, its stretch and its stiffness (k in
+    tension, ratio k in compression)."""
     d0 = x[j, 0] - x[i, 0]
     d1 = x[j, 1] - x[i, 1]
     d2 = x[j, 2] - x[i, 2]
     l = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-    e0 = xn[j, 0] - xn[i, 0]
-    e1 = xn[j, 1] - xn[i, 1]
-    e2 = xn[j, 2] - xn[i, 2]
-    ln = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
     stretch = l - rest_s
     ks = k_s if stretch > 0.0 else ratio * k_s
-    return d0, d1, d2, l, ln, stretch, ks
+    return d0, d1, d2, l, stretch, ks
 
 
 @_jit
-def springs(x, xn, si, sj, rest, k, c, ratio, h, grad, blocks, want_blocks):
-    """Energy of the springs and their damping's dissipation potential at ``x``; adds the gradient to
-    ``grad`` and, if ``want_blocks``, writes each spring's projected Hessian block into ``blocks``.
+def spring_lengths(x, si, sj):
+    """Each spring's length at ``x`` (the step's start: its damping's reference)."""
+    out = np.empty(si.shape[0])
+    for s in range(si.shape[0]):
+        d0 = x[sj[s], 0] - x[si[s], 0]
+        d1 = x[sj[s], 1] - x[si[s], 1]
+        d2 = x[sj[s], 2] - x[si[s], 2]
+        out[s] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    return out
 
-    E_s = k_s / 2 (l - L)^2 with k_s = k in tension, ratio k in compression; D_s = c / (2 h) (l - l_n)^2,
-    whose gradient is the damping force c dl/dt along the spring (backward Euler). The block of
-    d2(E_s + D_s) at x_j x_j is (k_s + c / h) u u^T + max(f / l, 0) (I - u u^T) with f = k_s (l - L)
-    + c (l - l_n) / h: the transverse part only where the spring pulls (a compressed spring buckles,
-    which would make the system indefinite)."""
+
+@_jit
+def springs(x, l_n, si, sj, rest, k, c, ratio, h, grad):
+    """Energy of the springs and their damping's dissipation potential at ``x``; adds the gradient to
+    ``grad``.
+
+    E_s = k_s / 2 (l - L)^2 with k_s = k in tension, ratio k in compression; D_s = c / (2 h) (l - l_n)^2
+    (l_n the length at the step's start), whose gradient is the damping force c dl/dt along the spring
+    (backward Euler)."""
     E = 0.0
     for s in range(si.shape[0]):
         i = si[s]
         j = sj[s]
-        d0, d1, d2, l, ln, stretch, ks = _spring_state(x, xn, i, j, rest[s], k[s], ratio)
+        d0, d1, d2, l, stretch, ks = _spring_state(x, i, j, rest[s], k[s], ratio)
+        ln = l_n[s]
         cs = c[s] / h
         E += 0.5 * ks * stretch * stretch + 0.5 * cs * (l - ln) * (l - ln)
         f = ks * stretch + cs * (l - ln)
@@ -59,24 +66,41 @@ def springs(x, xn, si, sj, rest, k, c, ratio, h, grad, blocks, want_blocks):
         grad[i, 0] -= f * u0
         grad[i, 1] -= f * u1
         grad[i, 2] -= f * u2
-        if want_blocks:
-            a = ks + cs
-            b = max(f * inv, 0.0)
-            u = (u0, u1, u2)
-            for p in range(3):
-                for q in range(3):
-                    blocks[s, p, q] = (a - b) * u[p] * u[q] + (b if p == q else 0.0)
     return E
 
 
 @_jit
-def springs_energy(x, xn, si, sj, rest, k, c, ratio, h):
+def spring_blocks(x, l_n, si, sj, rest, k, c, ratio, h, ndof, blocks):
+    """Each spring's projected Hessian block at ``x``, for the springs with a moving end (``ndof`` > 0):
+    the block of d2(E_s + D_s) at x_j x_j (:func:`springs`) is (k_s + c / h) u u^T + max(f / l, 0)
+    (I - u u^T) with f = k_s (l - L) + c (l - l_n) / h: the transverse part only where the spring pulls (a
+    compressed spring buckles, which would make the system indefinite)."""
+    for s in range(si.shape[0]):
+        i = si[s]
+        j = sj[s]
+        if ndof[i] == 0 and ndof[j] == 0:
+            continue
+        d0, d1, d2, l, stretch, ks = _spring_state(x, i, j, rest[s], k[s], ratio)
+        cs = c[s] / h
+        f = ks * stretch + cs * (l - l_n[s])
+        inv = 1.0 / max(l, 1e-15)
+        u = (d0 * inv, d1 * inv, d2 * inv)
+        a = ks + cs
+        b = max(f * inv, 0.0)
+        for p in range(3):
+            for q in range(3):
+                blocks[s, p, q] = (a - b) * u[p] * u[q] + (b if p == q else 0.0)
+
+
+@_jit
+def springs_energy(x, l_n, si, sj, rest, k, c, ratio, h):
     """:func:`springs`' energy alone (for the line search)."""
     E = 0.0
     for s in range(si.shape[0]):
         i = si[s]
         j = sj[s]
-        d0, d1, d2, l, ln, stretch, ks = _spring_state(x, xn, i, j, rest[s], k[s], ratio)
+        d0, d1, d2, l, stretch, ks = _spring_state(x, i, j, rest[s], k[s], ratio)
+        ln = l_n[s]
         E += 0.5 * ks * stretch * stretch + 0.5 * (c[s] / h) * (l - ln) * (l - ln)
     return E
 
@@ -207,11 +231,11 @@ def reduced_csr(indptr, indices, H, dof, ndof, frame, n_red):
 
 
 @_jit
-def potential(x, x_hat, xn, mass, drag, gravity, h, si, sj, rest, k, c, ratio,
+def potential(x, x_hat, xn, mass, drag, gravity, h, si, sj, l_n, rest, k, c, ratio,
               b_indptr, b_indices, b_data, g_pts, g_w, g_start, g_k, g_target,
-              d0, n0, adh_t, delta, f_pts, f_n, f_mu_lam, f_eps, want_grad, grad, blocks, gap):
-    """Phi(x) less the air's energy: inertia and drag, gravity, the springs and their damping (with their
-    blocks, :func:`springs`), bending (its CSR matrix on each coordinate), the grip (each group's spring
+              d0, n0, adh_t, delta, f_pts, f_n, f_mu_lam, f_eps, want_grad, grad, gap):
+    """Phi(x) less the air's energy: inertia and drag, gravity, the springs and their damping
+    (:func:`springs`), bending (its CSR matrix on each coordinate), the grip (each group's spring
     k_q / 2 |target - sum_i w_i x_i|^2), the film's adhesion on the gap over the tangent planes (written into
     ``gap``) and kinetic friction mu_k F_n f0(|u_t|) at the friction points. Writes the gradient into
     ``grad`` (every entry) if ``want_grad``."""
@@ -231,19 +255,26 @@ def potential(x, x_hat, xn, mass, drag, gravity, h, si, sj, rest, k, c, ratio,
                 grad[i, a] = mass[i] * dh * inv_h2 + drag[i] * st / h - mass[i] * gravity[a]
     E = 0.5 * E_in * inv_h2 + 0.5 * E_dr / h - E_g
     if want_grad:
-        E += springs(x, xn, si, sj, rest, k, c, ratio, h, grad, blocks, True)
+        E += springs(x, l_n, si, sj, rest, k, c, ratio, h, grad)
     else:
-        E += springs_energy(x, xn, si, sj, rest, k, c, ratio, h)
+        E += springs_energy(x, l_n, si, sj, rest, k, c, ratio, h)
     # bending: 1/2 x^T K x per coordinate
     E_b = 0.0
     for i in range(b_indptr.shape[0] - 1):
-        for a in range(3):
-            kx = 0.0
-            for e in range(b_indptr[i], b_indptr[i + 1]):
-                kx += b_data[e] * x[b_indices[e], a]
-            E_b += x[i, a] * kx
-            if want_grad:
-                grad[i, a] += kx
+        k0 = 0.0
+        k1 = 0.0
+        k2 = 0.0
+        for e in range(b_indptr[i], b_indptr[i + 1]):
+            b = b_data[e]
+            j = b_indices[e]
+            k0 += b * x[j, 0]
+            k1 += b * x[j, 1]
+            k2 += b * x[j, 2]
+        E_b += x[i, 0] * k0 + x[i, 1] * k1 + x[i, 2] * k2
+        if want_grad:
+            grad[i, 0] += k0
+            grad[i, 1] += k1
+            grad[i, 2] += k2
     E += 0.5 * E_b
     # the grip
     for q in range(g_start.shape[0] - 1):
@@ -414,3 +445,62 @@ def matvec(rowptr, cols, vals, v):
             s += vals[e] * v[cols[e]]
         out[r] = s
     return out
+
+
+@_jit
+def gaps(d0, x, xn, n0):
+    """Each point's gap over the object's tangent plane at its nearest surface point at the step's start."""
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        out[i] = d0[i] + (x[i, 0] - xn[i, 0]) * n0[i, 0] + (x[i, 1] - xn[i, 1]) * n0[i, 1] + (x[i, 2] - xn[i, 2]) * n0[i, 2]
+    return out
+
+
+@_jit
+def project_free(x, status, finite, d0, xn, n0):
+    """The points free to leave the object (state 0, free, or 2, moving along its normal) that ``x`` carries
+    into it go onto its tangent plane."""
+    for i in range(x.shape[0]):
+        if not finite[i] or (status[i] != 0 and status[i] != 2):
+            continue
+        g = d0[i] + (x[i, 0] - xn[i, 0]) * n0[i, 0] + (x[i, 1] - xn[i, 1]) * n0[i, 1] + (x[i, 2] - xn[i, 2]) * n0[i, 2]
+        if g < 0.0:
+            for a in range(3):
+                x[i, a] -= g * n0[i, a]
+
+
+@_jit
+def bound_active(status, x, grad, finite, d0, xn, n0):
+    """The state for one iteration's direction (newton.py's FREE 0, TANGENT 1, NORMAL 2, STUCK 3): a point on
+    the object that ``grad`` presses into it moves in its tangent plane if it was free, not at all if it
+    moved along the normal only."""
+    out = status.copy()
+    for i in range(x.shape[0]):
+        if not finite[i] or (status[i] != 0 and status[i] != 2):
+            continue
+        g = d0[i] + (x[i, 0] - xn[i, 0]) * n0[i, 0] + (x[i, 1] - xn[i, 1]) * n0[i, 1] + (x[i, 2] - xn[i, 2]) * n0[i, 2]
+        if g <= 1e-12 and grad[i, 0] * n0[i, 0] + grad[i, 1] * n0[i, 1] + grad[i, 2] * n0[i, 2] > 0.0:
+            out[i] = 1 if status[i] == 0 else 3
+    return out
+
+
+@_jit
+def crossed_smoothing(x, trial, xn, pts, n, eps):
+    """Whether a friction point's slip (its move since the step's start along the object) is on one side
+    of ``eps`` at ``x`` and on the other at ``trial``."""
+    for e in range(pts.shape[0]):
+        i = pts[e]
+        ys = np.empty(2)
+        for k in range(2):
+            z = x if k == 0 else trial
+            u0 = z[i, 0] - xn[i, 0]
+            u1 = z[i, 1] - xn[i, 1]
+            u2 = z[i, 2] - xn[i, 2]
+            un = u0 * n[e, 0] + u1 * n[e, 1] + u2 * n[e, 2]
+            u0 -= un * n[e, 0]
+            u1 -= un * n[e, 1]
+            u2 -= un * n[e, 2]
+            ys[k] = np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+        if (ys[0] < eps) != (ys[1] < eps):
+            return True
+    return False

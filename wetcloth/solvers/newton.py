@@ -305,10 +305,10 @@ class NewtonEuler(Solver):
         grad = np.empty_like(x) if want_grad else self._no_grad
         gap = self._gap_buffer
         E = kernels.potential(x, self._x_hat, self._xn, self.mass, self.drag, self._gravity, self._h, self.si, self.sj,
-                              self.rest, self.k, self.c, self.ratio, *self._bend_csr, self.grip_pts, self.grip_w,
+                              self._l_n, self.rest, self.k, self.c, self.ratio, *self._bend_csr, self.grip_pts, self.grip_w,
                               self.grip_start, grip.k if grip is not None else self._no_groups, self._grip_target,
                               self._d0, self._n0, self.adh_t, self.model.capillary_range_m, fr["pts"], fr["n"],
-                              fr["mu_lam"], fr["eps"], want_grad, grad, self.blocks, gap)
+                              fr["mu_lam"], fr["eps"], want_grad, grad, gap)
         air_E, air_g, air_h = self._air_terms(x, want_grad, gap)
         E += air_E
         if want_grad:
@@ -320,26 +320,24 @@ class NewtonEuler(Solver):
     # -- the linear system ----------------------------------------------------------------------
     def _layout(self, status):
         """Per point its number of moving coordinates (3 free, 2 in the tangent plane, 1 along the normal,
-        0 held), their first index in the reduced system (numbered in :meth:`_point_order`, so that the
-        system's band is narrow as it stands), the frame (rows: the coordinates' directions in space), and
-        the number of coordinates."""
+        0 held), their first index in the reduced system (numbered in the step's :meth:`_point_order`, so
+        that the system's band is narrow as it stands), the frame (rows: the coordinates' directions in
+        space), and the number of coordinates."""
         ndof, dof = np.empty(self.N, np.int64), np.empty(self.N, np.int64)
         frame = np.empty((self.N, 3, 3))
-        n_red = kernels.layout(status, self._point_order(_NDOF[status] > 0), _NDOF, self._tangent_frames,
-                               self._n0, ndof, dof, frame)
+        n_red = kernels.layout(status, self._order, _NDOF, self._tangent_frames, self._n0, ndof, dof, frame)
         return ndof, dof, frame, n_red
 
     def _point_order(self, moving):
-        """Every point once: the moving ones in the reverse Cuthill-McKee order of their pattern (springs,
-        bending, grip), the rest after. Kept within a step while the moving points stay among those it was
-        made for; a point joining them orders them afresh."""
+        """Every point once, into ``self._order``: the moving ones in the reverse Cuthill-McKee order of their
+        pattern (springs, bending, grip), the rest after. Kept within a step while the moving points stay
+        among those it was made for; a point joining them (the rim's band widened) orders them afresh."""
         if self._order_of is not None and not (moving & ~self._order_of).any():
-            return self._order
+            return
         idx = np.flatnonzero(moving)
         sub = reverse_cuthill_mckee(self._pattern[idx][:, idx], symmetric_mode=True) if len(idx) else idx
         self._order = np.concatenate([idx[sub], np.flatnonzero(~moving)]).astype(np.int64)
         self._order_of = moving.copy()
-        return self._order
 
     def _direction(self, grad, air_h, status, x):
         """The Newton direction (N, 3): the projected Hessian's system over the moving coordinates."""
@@ -356,6 +354,8 @@ class NewtonEuler(Solver):
         diag = np.empty((self.N, 3, 3))
         kernels.diagonal_blocks(ndof, self.mass, self.drag, self._h, rim_k, self._n0, fr["pts"], fr["n"],
                                 fr["mu_lam"], fr["eps"], x, self._xn, diag)
+        kernels.spring_blocks(x, self._l_n, self.si, self.sj, self.rest, self.k, self.c, self.ratio, self._h, ndof,
+                              self.blocks)
         H = kernels.block_values(self._indptr, self._indices, ndof, self._diag_slot, diag, self.si, self.sj,
                                  self._spring_slots, self.blocks, self._bend_slot, self.bend[0], self.bend[2],
                                  self._grip_slot, self._grip_row, self._grip_values())
@@ -489,13 +489,8 @@ class NewtonEuler(Solver):
     # -- the step ---------------------------------------------------------------------------------
     def _project_free(self, x, status):
         """Free points that the step carried into the object go onto its (linearised) surface."""
-        if not self.contact:
-            return np.zeros(self.N, bool)
-        g = self._gap(x)
-        hit = ((status == FREE) | (status == NORMAL)) & self._finite & (g < 0.0)
-        if hit.any():
-            x[hit] -= g[hit, None] * self._n0[hit]
-        return hit
+        if self.contact:
+            kernels.project_free(x, status, self._finite, self._d0, self._xn, self._n0)
 
     def _bound_active(self, status, x, grad):
         """The status for this iteration's direction: points on the object that the other forces press into
@@ -503,15 +498,11 @@ class NewtonEuler(Solver):
         plane, one held tangentially does not move."""
         if not self.contact:
             return status
-        pressed = self._on_object(x) & ((grad * self._n0).sum(axis=1) > 0.0)
-        out = status.copy()
-        out[pressed & (status == FREE)] = TANGENT
-        out[pressed & (status == NORMAL)] = STUCK
-        return out
+        return kernels.bound_active(status, x, grad, self._finite, self._d0, self._xn, self._n0)
 
     def _gap(self, x):
         """Each point's gap over the object's surface, linearised at the step's start (its tangent plane)."""
-        return self._d0 + ((x - self._xn) * self._n0).sum(axis=1)
+        return kernels.gaps(self._d0, x, self._xn, self._n0)
 
     def _on_object(self, x):
         """Which points lie on the object's (linearised) surface."""
@@ -551,6 +542,7 @@ class NewtonEuler(Solver):
         xn = state.x.copy()
         vn = state.v.copy()
         self._xn = xn
+        self._l_n = kernels.spring_lengths(xn, self.si, self.sj)  # the springs' damping measures from these
         self._gravity = np.asarray(self.forces.gravity_m_s2, float)  # with the control's body acceleration (Solver.step)
         grip = self.forces.grip
         self._grip_target = grip.targets(self._heights) if grip is not None else np.zeros((0, 3))
@@ -624,6 +616,7 @@ class NewtonEuler(Solver):
                 self._setup_friction(load, mu)
                 E, grad, air_h = self._potential(x)
                 converged = False
+            self._point_order(status <= NORMAL)  # the points that may move in this step (FREE or NORMAL)
             p = self._direction(grad, air_h, self._bound_active(status, x, grad), x)
             iterations += 1
             slope = float((grad * p).sum())
@@ -741,10 +734,8 @@ class NewtonEuler(Solver):
         """Whether a friction point's slip crossed the smoothing width eps between ``x`` and ``trial``: its
         friction changes there between the smoothing's and mu_k F_n, and the step was sized by the other
         side's stiffness, so the point and its neighbours are not yet in balance."""
-        if not len(self._friction["pts"]):
-            return False
-        eps = self._friction["eps"]
-        return bool(((self._slip(x)[1] < eps) != (self._slip(trial)[1] < eps)).any())
+        fr = self._friction
+        return bool(len(fr["pts"])) and kernels.crossed_smoothing(x, trial, self._xn, fr["pts"], fr["n"], fr["eps"])
 
     def _shed(self, status, x, load) -> bool:
         """Where Newton has converged, a moving point that left the object sheds its friction load (one way:
