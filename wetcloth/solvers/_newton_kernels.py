@@ -435,19 +435,6 @@ def layout(status, order, ndof_of, tangent_frames, n0, ndof, dof, frame):
 
 
 @_jit
-def matvec(rowptr, cols, vals, v):
-    """A CSR matrix times a vector."""
-    n = rowptr.shape[0] - 1
-    out = np.empty(n)
-    for r in range(n):
-        s = 0.0
-        for e in range(rowptr[r], rowptr[r + 1]):
-            s += vals[e] * v[cols[e]]
-        out[r] = s
-    return out
-
-
-@_jit
 def gaps(d0, x, xn, n0):
     """Each point's gap over the object's tangent plane at its nearest surface point at the step's start."""
     out = np.empty(x.shape[0])
@@ -504,3 +491,51 @@ def crossed_smoothing(x, trial, xn, pts, n, eps):
         if (ys[0] < eps) != (ys[1] < eps):
             return True
     return False
+
+
+@_jit
+def point_columns(pts, w, dof, ndof, frame, U, first):
+    """Columns ``first`` to ``first`` + 2 of ``U``: sum_i w_i e_a at the points ``pts`` for each axis a, in
+    reduced coordinates (a fingertip's mean, :func:`reduce` of it, on the points that move)."""
+    for e in range(pts.shape[0]):
+        i = pts[e]
+        for p in range(ndof[i]):
+            for a in range(3):
+                U[dof[i] + p, first + a] = w[e] * frame[i, p, a]
+
+
+@_jit
+def system_product(rowptr, cols, vals, ex_indptr, ex_indices, ex_data, dof, ndof, frame, U, s_k, v, V):
+    """The reduced system times ``v``: the CSR matrix (rowptr, cols, vals), plus the scalar matrix ``ex`` on
+    each coordinate in reduced coordinates (R^T (ex I_3) R v, R the frames), plus U diag(s_k) U^T v. ``V``
+    is an (N, 3) buffer."""
+    n = rowptr.shape[0] - 1
+    out = np.empty(n)
+    for r in range(n):
+        s = 0.0
+        for e in range(rowptr[r], rowptr[r + 1]):
+            s += vals[e] * v[cols[e]]
+        out[r] = s
+    if ex_indices.shape[0]:
+        expand(v, dof, ndof, frame, V)
+        for i in range(dof.shape[0]):
+            if ndof[i] == 0:
+                continue
+            w0 = 0.0
+            w1 = 0.0
+            w2 = 0.0
+            for e in range(ex_indptr[i], ex_indptr[i + 1]):
+                c = ex_indices[e]
+                w0 += ex_data[e] * V[c, 0]
+                w1 += ex_data[e] * V[c, 1]
+                w2 += ex_data[e] * V[c, 2]
+            for p in range(ndof[i]):
+                out[dof[i] + p] += frame[i, p, 0] * w0 + frame[i, p, 1] * w1 + frame[i, p, 2] * w2
+    for k in range(s_k.shape[0]):
+        d = 0.0
+        for r in range(n):
+            d += U[r, k] * v[r]
+        d *= s_k[k]
+        for r in range(n):
+            out[r] += d * U[r, k]
+    return out

@@ -93,6 +93,7 @@ STICK_SPEED_M_S = 1e-3  # a contact point that slid slower than this over a step
 ARMIJO = 1e-4
 PCG_RTOL = 1e-4  # an earlier factor preconditions conjugate gradients to this relative residual...
 PCG_MAX_ITERATIONS = 8  # ...within this many iterations, or the system is factored afresh
+PCG_FRESH_ITERATIONS = 30  # a fresh factor (of the lumped matrix) preconditions at most this many
 BAND_RINGS = 1  # contact points within this many rings of a moving one move too (the rim's band)
 UPDATE_MOVE_M = 1e-4  # once an iteration moves no point further than this, held points past their cone slide
 MAX_HALVINGS = 30
@@ -218,8 +219,13 @@ class NewtonEuler(Solver):
         matrix and each grip group; and each term's block slots in it (built once)."""
         N = self.N
         br, bc, bv = self.bend
+        # A group of one point (a plate's) is a diagonal term; a group of several (a fingertip's) is
+        # k_q (w_q w_q^T) per axis, rank one, solved by Woodbury (_direction) beside the pockets' terms:
+        # in the matrix it would couple every point under the fingertip, and widen the band to their number.
         gr, gc, gv, gq = [], [], [], []
-        for q in range(len(self.grip_start) - 1):
+        size = np.diff(self.grip_start)
+        self._grip_lowrank = np.flatnonzero(size > 1)
+        for q in np.flatnonzero(size == 1):
             pts = self.grip_pts[self.grip_start[q]:self.grip_start[q + 1]]
             w = self.grip_w[self.grip_start[q]:self.grip_start[q + 1]]
             a, b = np.meshgrid(np.arange(len(pts)), np.arange(len(pts)), indexing="ij")
@@ -229,29 +235,44 @@ class NewtonEuler(Solver):
         grip_c = np.concatenate(gc) if gc else np.zeros(0, np.int64)
         self._grip_ww = np.concatenate(gv) if gv else np.zeros(0)  # w_i w_j of each entry, times k_q when used
         self._grip_group = np.concatenate(gq) if gq else np.zeros(0, np.int64)
-        rows = np.concatenate([np.arange(N), self.si, self.sj, br, grip_r])
-        cols = np.concatenate([np.arange(N), self.sj, self.si, bc, grip_c])
+        # The factored pattern: the diagonal, the springs, the plates' grip and bending's entries on them;
+        # bending's other entries (its second neighbours along the grid lines) are moved onto their row's
+        # diagonal as |b|. Per pair that adds |b| (e_r -+ e_c)(e_r -+ e_c)^T, so the factored matrix is the
+        # system's plus a positive semi-definite part, and its band is a half to a third as wide; it
+        # preconditions conjugate gradients on the system (_factorise_and_solve), whose product adds back
+        # the difference, ``_bend_excess`` (B less the lumped B).
+        rows = np.concatenate([np.arange(N), self.si, self.sj, grip_r])
+        cols = np.concatenate([np.arange(N), self.sj, self.si, grip_c])
         P = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(N, N))
         P.sum_duplicates()
         P.sort_indices()
         self._pattern = P
         self._indptr, self._indices = P.indptr.astype(np.int64), P.indices.astype(np.int64)
-        key = self._indptr  # slot of (r, c): its position in row r
 
         def slot(r, c):
+            """The slot of each (r, c) in the pattern, -1 where it has none."""
             r, c = np.asarray(r, np.int64), np.asarray(c, np.int64)
-            out = np.empty(len(r), np.int64)
+            out = np.full(len(r), -1, np.int64)
             for k in range(len(r)):  # (once, at start-up)
-                lo, hi = key[r[k]], key[r[k] + 1]
-                out[k] = lo + np.searchsorted(self._indices[lo:hi], c[k])
+                lo, hi = self._indptr[r[k]], self._indptr[r[k] + 1]
+                at = lo + np.searchsorted(self._indices[lo:hi], c[k])
+                if at < hi and self._indices[at] == c[k]:
+                    out[k] = at
             return out
 
         self._diag_slot = slot(np.arange(N), np.arange(N))
         self._spring_slots = np.stack([slot(self.si, self.si), slot(self.sj, self.sj), slot(self.si, self.sj),
                                        slot(self.sj, self.si)], axis=1)
-        self._bend_slot = slot(br, bc)
         self._grip_slot = slot(grip_r, grip_c)
         self._grip_row = grip_r
+        b_slot = slot(br, bc)
+        kept = b_slot >= 0
+        self._bend_kept = (b_slot[kept], br[kept], bv[kept])
+        self._bend_lump = np.bincount(br[~kept], np.abs(bv[~kept]), minlength=N)
+        far = sp.csr_matrix((bv[~kept], (br[~kept], bc[~kept])), shape=(N, N)) - sp.diags(self._bend_lump)
+        far = far.tocsr()
+        far.sort_indices()
+        self._bend_excess = (far.indptr.astype(np.int64), far.indices.astype(np.int64), far.data.astype(float))
 
     # -- the potential ------------------------------------------------------------------------
     def _grip_values(self) -> np.ndarray:
@@ -318,6 +339,22 @@ class NewtonEuler(Solver):
         return E
 
     # -- the linear system ----------------------------------------------------------------------
+    def _grip_columns(self, U, s_k, dof, ndof, frame):
+        """``U`` and ``s_k`` with each holding fingertip's term added: k_q (w_q e_a)(w_q e_a)^T for each axis a,
+        in reduced coordinates (where any of its points moves)."""
+        grip = self.forces.grip
+        if grip is None:
+            return U, s_k
+        use = [q for q in self._grip_lowrank
+               if grip.k[q] > 0.0 and ndof[self.grip_pts[self.grip_start[q]:self.grip_start[q + 1]]].any()]
+        if not use:
+            return U, s_k
+        G = np.zeros((U.shape[0], 3 * len(use)))
+        for c, q in enumerate(use):
+            lo, hi = self.grip_start[q], self.grip_start[q + 1]
+            kernels.point_columns(self.grip_pts[lo:hi], self.grip_w[lo:hi], dof, ndof, frame, G, 3 * c)
+        return np.hstack([U, G]), np.concatenate([s_k, np.repeat(grip.k[use], 3)])
+
     def _layout(self, status):
         """Per point its number of moving coordinates (3 free, 2 in the tangent plane, 1 along the normal,
         0 held), their first index in the reduced system (numbered in the step's :meth:`_point_order`, so
@@ -329,8 +366,8 @@ class NewtonEuler(Solver):
         return ndof, dof, frame, n_red
 
     def _point_order(self, moving):
-        """Every point once, into ``self._order``: the moving ones in the reverse Cuthill-McKee order of their
-        pattern (springs, bending, grip), the rest after. Kept within a step while the moving points stay
+        """Every point once, into ``self._order``: the moving ones in the reverse Cuthill-McKee order of the
+        factored pattern (springs, grip and bending's nearest entries), the rest after. Kept within a step while the moving points stay
         among those it was made for; a point joining them (the rim's band widened) orders them afresh."""
         if self._order_of is not None and not (moving & ~self._order_of).any():
             return
@@ -356,10 +393,13 @@ class NewtonEuler(Solver):
                                 fr["mu_lam"], fr["eps"], x, self._xn, diag)
         kernels.spring_blocks(x, self._l_n, self.si, self.sj, self.rest, self.k, self.c, self.ratio, self._h, ndof,
                               self.blocks)
+        diag += self._bend_lump[:, None, None] * np.eye(3)
         H = kernels.block_values(self._indptr, self._indices, ndof, self._diag_slot, diag, self.si, self.sj,
-                                 self._spring_slots, self.blocks, self._bend_slot, self.bend[0], self.bend[2],
-                                 self._grip_slot, self._grip_row, self._grip_values())
-        A = kernels.reduced_csr(self._indptr, self._indices, H, dof, ndof, frame, n_red)  # CSR (rowptr, cols, vals)
+                                 self._spring_slots, self.blocks, *self._bend_kept, self._grip_slot, self._grip_row,
+                                 self._grip_values())
+        # The system less the pockets' and fingertips' rank-one terms, with bending's far entries lumped
+        # (_build_pattern): A_f; the system is A_f - R^T (B_f - B) R (self._bend_excess) + U S U^T.
+        A_f = kernels.reduced_csr(self._indptr, self._indices, H, dof, ndof, frame, n_red)  # CSR (rowptr, cols, vals)
         rhs = np.empty(n_red)
         kernels.reduce(-grad, dof, ndof, frame, rhs)
         # Each sealed pocket's Boyle term, rank one in reduced coordinates: s_k u_k u_k^T.
@@ -379,12 +419,13 @@ class NewtonEuler(Solver):
                 kernels.reduce(g_all[c_ * self.N:(c_ + 1) * self.N], dof, ndof, frame, col_k)
                 U[:, c_] = col_k
             s_k = stiff[ks]
+        U, s_k = self._grip_columns(U, s_k, dof, ndof, frame)
         self.cost_s["assembly"] += time.perf_counter() - t_assembly
         z = None
         if self._factor is not None:
-            z = self._pcg(A, U, s_k, rhs, self._factor, ndof, dof, frame)
+            z = self._pcg(A_f, U, s_k, rhs, self._factor, ndof, dof, frame)
         if z is None:
-            z = self._factorise_and_solve(A, U, s_k, rhs, ndof, dof, frame)
+            z = self._factorise_and_solve(A_f, U, s_k, rhs, ndof, dof, frame)
         out = np.empty_like(x)
         kernels.expand(z, dof, ndof, frame, out)
         return out
@@ -414,77 +455,92 @@ class NewtonEuler(Solver):
         if self._factor is not None:
             self._factor["lu"] = self._lu(self._factor["A"])
 
-    def _factorise_and_solve(self, A, U, s_k, rhs, ndof, dof, frame):
-        """Factor the reduced matrix, solve with the pockets' rank-one terms by Woodbury, and keep the
-        factor for the next solves."""
+    def _factorise_and_solve(self, A_f, U, s_k, rhs, ndof, dof, frame):
+        """Factor ``A_f`` (the reduced matrix, bending's far entries lumped: _build_pattern) and solve the
+        system by conjugate gradients preconditioned with it, Woodbury taking the rank-one terms U S U^T;
+        keep the factor for the next solves. A_f is the system's matrix plus a positive semi-definite part,
+        so every iterate from the first, A_f^-1 rhs, is a descent direction: one that has not reached
+        PCG_RTOL in PCG_FRESH_ITERATIONS is taken as it is (the line search sizes it)."""
+        f = self._factor_of(A_f, U, s_k, ndof, dof, frame)
+        self._factor = f
+        t0 = time.perf_counter()
+        z, _ = self._cg(self._preconditioner(f), self._operator(A_f, U, s_k, dof, ndof, frame), rhs,
+                        PCG_FRESH_ITERATIONS)
+        self.cost_s["solves"] += time.perf_counter() - t0
+        return z
+
+    def _factor_of(self, A, U, s_k, ndof, dof, frame):
+        """A factor of ``A`` with what Woodbury needs for the rank-one terms U S U^T: Z = A^-1 U and C^-1,
+        C = S^-1 + U^T Z, so that (A + U S U^T)^-1 b = A^-1 b - Z C^-1 U^T A^-1 b."""
         self.factorisations += 1
         t0 = time.perf_counter()
         lu = self._lu(A)
         t1 = time.perf_counter()
         self.cost_s["factorisation"] += t1 - t0
-        z = lu.solve(rhs)
         Z = Cinv = None
         if len(s_k):
-            # (A + U S U^T)^-1 b = A^-1 b - Z C^-1 U^T A^-1 b, Z = A^-1 U, C = S^-1 + U^T Z
             Z = lu.solve(U)
             Cinv = np.linalg.inv(np.diag(1.0 / s_k) + U.T @ Z)
-            z = z - Z @ (Cinv @ (U.T @ z))
-        self._factor = {"n": len(A[0]) - 1, "ndof": ndof.copy(), "dof": dof.copy(), "frame": frame.copy(), "lu": lu,
-                        "A": A, "U": U, "Z": Z, "Cinv": Cinv}
         self.cost_s["solves"] += time.perf_counter() - t1
-        return z
+        return {"n": len(A[0]) - 1, "ndof": ndof.copy(), "dof": dof.copy(), "frame": frame.copy(), "lu": lu, "A": A,
+                "U": U, "Z": Z, "Cinv": Cinv}
 
-    def _pcg(self, A, U, s_k, rhs, f, ndof, dof, frame):
-        """Conjugate gradients on (A + U S U^T) z = rhs, preconditioned with an earlier factor of the same
-        coordinates (with its own rank-one terms); None if the coordinates differ or it does not reach
-        PCG_RTOL in PCG_MAX_ITERATIONS (the caller factors afresh)."""
+    @staticmethod
+    def _preconditioner(f):
+        """The inverse of a factored matrix with its rank-one terms (:meth:`_factor_of`), as a function."""
         lu, Z, Cinv, U0 = f["lu"], f["Z"], f["Cinv"], f["U"]
-        if f["n"] != len(A[0]) - 1 or not (np.array_equal(f["ndof"], ndof) and np.array_equal(f["dof"], dof)
-                                           and np.array_equal(f["frame"], frame)):
-            return None
 
         def precond(r):
             y = lu.solve(r)
             if Z is not None:
                 y = y - Z @ (Cinv @ (U0.T @ y))
             return y
+        return precond
 
-        def op(v):
-            out = kernels.matvec(*A, v)
-            if len(s_k):
-                out = out + U @ (s_k * (U.T @ v))
-            return out
+    def _operator(self, A_f, U, s_k, dof, ndof, frame):
+        """The product with the system, A_f + R^T (B - B_f) R + U S U^T (R: the reduced coordinates' frames,
+        B - B_f: bending less its lumped form, on each coordinate), as a function."""
+        V = np.empty((self.N, 3))
+        U = np.asfortranarray(U)
+        return lambda v: kernels.system_product(*A_f, *self._bend_excess, dof, ndof, frame, U, s_k, v, V)
 
+    def _pcg(self, A_f, U, s_k, rhs, f, ndof, dof, frame):
+        """Conjugate gradients on the system (:meth:`_operator`), preconditioned with an earlier factor of
+        the same coordinates (with its own rank-one terms); None if the coordinates differ or it does not
+        reach PCG_RTOL in PCG_MAX_ITERATIONS (the caller factors afresh)."""
+        if f["n"] != len(A_f[0]) - 1 or not (np.array_equal(f["ndof"], ndof) and np.array_equal(f["dof"], dof)
+                                             and np.array_equal(f["frame"], frame)):
+            return None
         t0 = time.perf_counter()
-        try:
-            return self._cg(precond, op, rhs)
-        finally:
-            self.cost_s["solves"] += time.perf_counter() - t0
+        z, converged = self._cg(self._preconditioner(f), self._operator(A_f, U, s_k, dof, ndof, frame), rhs,
+                                PCG_MAX_ITERATIONS)
+        self.cost_s["solves"] += time.perf_counter() - t0
+        return z if converged else None
 
-    def _cg(self, precond, op, rhs):
+    def _cg(self, precond, op, rhs, max_iterations):
+        """Preconditioned conjugate gradients from precond(rhs): the last iterate and whether its residual
+        is within PCG_RTOL of rhs."""
         z = precond(rhs)
         r = rhs - op(z)
         norm_b = float(np.linalg.norm(rhs))
         if norm_b == 0.0:
-            return z
-        y = precond(r)
-        pdir = y.copy()
-        ry = float(r @ y)
-        for it in range(PCG_MAX_ITERATIONS):
+            return z, True
+        pdir = ry = None
+        for it in range(max_iterations + 1):
             if float(np.linalg.norm(r)) <= PCG_RTOL * norm_b:
                 self.pcg_iterations += it
-                return z
+                return z, True
+            if it == max_iterations:
+                break
+            y = precond(r)
+            ry, ry_old = float(r @ y), ry
+            pdir = y if pdir is None else y + (ry / ry_old) * pdir
             q = op(pdir)
             alpha = ry / float(pdir @ q)
             z = z + alpha * pdir
             r = r - alpha * q
-            y = precond(r)
-            ry, ry_old = float(r @ y), ry
-            pdir = y + (ry / ry_old) * pdir
-        if float(np.linalg.norm(r)) <= PCG_RTOL * norm_b:
-            self.pcg_iterations += PCG_MAX_ITERATIONS
-            return z
-        return None
+        self.pcg_iterations += max_iterations
+        return z, False
 
     # -- the step ---------------------------------------------------------------------------------
     def _project_free(self, x, status):
