@@ -14,6 +14,7 @@ import argparse
 import time
 
 from wetcloth import Simulation
+from wetcloth.cli import one_blas_thread
 from wetcloth.solvers import SOLVERS
 
 from .runner import REALTIME_BUDGET, RESOLUTIONS, realtime_resolution
@@ -38,6 +39,7 @@ def main(argv=None) -> int:
     p.add_argument("--resolutions", default=",".join(str(r) for r in RESOLUTIONS))
     p.add_argument("--seconds", type=float, default=0.3, help="simulated seconds timed per cell")
     args = p.parse_args(argv)
+    one_blas_thread()  # as the app runs (wetcloth app)
     names = args.integrator or [None]
     res = [int(r) for r in args.resolutions.split(",")]
     print(f"wall s per simulated s, scene {args.scene}, {args.seconds:g} s simulated after 0.02 s warm-up")

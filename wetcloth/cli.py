@@ -10,6 +10,7 @@ import argparse
 import io
 import json
 import math
+import os
 import sys
 import time
 
@@ -124,8 +125,23 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def one_blas_thread() -> None:
+    """Let BLAS and LAPACK (OpenBLAS, numpy's and scipy's) run on one thread, unless the environment says
+    otherwise (OPENBLAS_NUM_THREADS, OMP_NUM_THREADS). The newton integrator's band factorisations are too
+    small to share: a second OpenBLAS thread spins beside them, and the app's cost per simulated second at
+    resolution 30 was 1.67 wall s with OpenBLAS's two threads on two cores, 1.40 with one (6.21 against
+    8.35 at 50; wetcloth_app.measure_cost). The app's browser and streamer need the other core anyway."""
+    if "OPENBLAS_NUM_THREADS" in os.environ or "OMP_NUM_THREADS" in os.environ:
+        return
+    import scipy.linalg  # noqa: F401  (loads scipy's OpenBLAS, so that the limit reaches it)
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1, user_api="blas")
+
+
 def main(argv: list[str] | None = None) -> int:
     print_scene_warnings_as_lines()
+    one_blas_thread()
     try:
         argv = sys.argv[1:] if argv is None else list(argv)
         args = parser().parse_args(argv)

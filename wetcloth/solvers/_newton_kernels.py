@@ -364,15 +364,16 @@ def lower_band(indptr, indices, data, rank, bw):
 
 
 @_jit
-def diagonal_blocks(ndof, mass, drag, h, rim_k, n0, f_pts, f_n, f_mu_lam, f_eps, x, xn, diag):
+def diagonal_blocks(ndof, mass, drag, h, lump, rim_k, n0, f_pts, f_n, f_mu_lam, f_eps, x, xn, diag):
     """The moving points' diagonal blocks of the projected Hessian that no element shares: inertia and
-    drag (m / h^2 + b / h) I, the rim ramp's positive part k n n^T (``rim_k`` empty without air) and
+    drag (m / h^2 + b / h) I, bending's lumped entries ``lump`` I (newton.py's _build_pattern), the rim
+    ramp's positive part k n n^T (``rim_k`` empty without air) and
     kinetic friction's, mu_k F_n (f1(y) / y (I - n n^T) + (f1'(y) - f1(y) / y) t t^T) for slip y along
     t (f1(y) / y -> 2 / eps at no slip, the smoothing's curvature; :func:`potential`'s f0)."""
     for i in range(ndof.shape[0]):
         if ndof[i] == 0:
             continue
-        s = mass[i] / (h * h) + drag[i] / h
+        s = mass[i] / (h * h) + drag[i] / h + lump[i]
         for p in range(3):
             for q in range(3):
                 diag[i, p, q] = s if p == q else 0.0

@@ -389,16 +389,15 @@ class NewtonEuler(Solver):
             stiff, grads, rim_k = air_h
         fr = self._friction
         diag = np.empty((self.N, 3, 3))
-        kernels.diagonal_blocks(ndof, self.mass, self.drag, self._h, rim_k, self._n0, fr["pts"], fr["n"],
-                                fr["mu_lam"], fr["eps"], x, self._xn, diag)
+        kernels.diagonal_blocks(ndof, self.mass, self.drag, self._h, self._bend_lump, rim_k, self._n0, fr["pts"],
+                                fr["n"], fr["mu_lam"], fr["eps"], x, self._xn, diag)
         kernels.spring_blocks(x, self._l_n, self.si, self.sj, self.rest, self.k, self.c, self.ratio, self._h, ndof,
                               self.blocks)
-        diag += self._bend_lump[:, None, None] * np.eye(3)
         H = kernels.block_values(self._indptr, self._indices, ndof, self._diag_slot, diag, self.si, self.sj,
                                  self._spring_slots, self.blocks, *self._bend_kept, self._grip_slot, self._grip_row,
                                  self._grip_values())
         # The system less the pockets' and fingertips' rank-one terms, with bending's far entries lumped
-        # (_build_pattern): A_f; the system is A_f - R^T (B_f - B) R (self._bend_excess) + U S U^T.
+        # (_build_pattern): A_f. The system is A_f + R^T (B - B_f) R + U S U^T (_operator).
         A_f = kernels.reduced_csr(self._indptr, self._indices, H, dof, ndof, frame, n_red)  # CSR (rowptr, cols, vals)
         rhs = np.empty(n_red)
         kernels.reduce(-grad, dof, ndof, frame, rhs)
