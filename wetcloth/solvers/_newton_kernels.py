@@ -540,3 +540,27 @@ def system_product(rowptr, cols, vals, ex_indptr, ex_indices, ex_data, dof, ndof
         for r in range(n):
             out[r] += d * U[r, k]
     return out
+
+
+@_jit
+def sub_pattern(indptr, indices, idx, N):
+    """The CSR pattern of rows and columns ``idx`` of a pattern (N rows), renumbered 0 .. len(idx) - 1."""
+    new = np.full(N, -1, np.int64)
+    for k in range(idx.shape[0]):
+        new[idx[k]] = k
+    ptr = np.zeros(idx.shape[0] + 1, np.int32)
+    for k in range(idx.shape[0]):
+        w = 0
+        for e in range(indptr[idx[k]], indptr[idx[k] + 1]):
+            if new[indices[e]] >= 0:
+                w += 1
+        ptr[k + 1] = ptr[k] + w
+    ind = np.empty(ptr[idx.shape[0]], np.int32)
+    for k in range(idx.shape[0]):
+        at = ptr[k]
+        for e in range(indptr[idx[k]], indptr[idx[k] + 1]):
+            c = new[indices[e]]
+            if c >= 0:
+                ind[at] = c
+                at += 1
+    return ptr, ind

@@ -92,7 +92,11 @@ FRICTION_SLIP_M_S = 2e-4  # kinetic friction is smoothed below this slip speed (
 STICK_SPEED_M_S = 1e-3  # a contact point that slid slower than this over a step sticks in the next
 ARMIJO = 1e-4
 PCG_RTOL = 1e-4  # an earlier factor preconditions conjugate gradients to this relative residual...
-PCG_MAX_ITERATIONS = 8  # ...within this many iterations, or the system is factored afresh
+# ...within this many iterations, or the system is factored afresh: with the band of the lumped matrix a
+# factorisation costs a few solves (0.5 ms at 900 points), so a stale factor is worth only a short try
+# (one_pinch from 0.2 s at 900 / 2500 points: 20.6 / 90.7 ms a frame with none, 19.2 / 89.3 with 2, 19.8 / 93.1
+# with 4, 20.6 / 92.2 with 8)
+PCG_MAX_ITERATIONS = 2
 PCG_FRESH_ITERATIONS = 30  # a fresh factor (of the lumped matrix) preconditions at most this many
 BAND_RINGS = 1  # contact points within this many rings of a moving one move too (the rim's band)
 UPDATE_MOVE_M = 1e-4  # once an iteration moves no point further than this, held points past their cone slide
@@ -372,7 +376,11 @@ class NewtonEuler(Solver):
         if self._order_of is not None and not (moving & ~self._order_of).any():
             return
         idx = np.flatnonzero(moving)
-        sub = reverse_cuthill_mckee(self._pattern[idx][:, idx], symmetric_mode=True) if len(idx) else idx
+        sub = idx
+        if len(idx):
+            ptr, ind = kernels.sub_pattern(self._indptr, self._indices, idx, self.N)
+            sub = reverse_cuthill_mckee(sp.csr_matrix((np.ones(len(ind)), ind, ptr), shape=(len(idx), len(idx))),
+                                        symmetric_mode=True)
         self._order = np.concatenate([idx[sub], np.flatnonzero(~moving)]).astype(np.int64)
         self._order_of = moving.copy()
 
