@@ -60,10 +60,14 @@ flows) and its energy continues linearly; gaps and normals follow each point's t
 plane at its nearest surface point (exact over a plane), with one exact projection onto
 the object at the end.
 
-The linear system over the moving coordinates is factored as a band, by LAPACK's blocked
-Cholesky after the reverse Cuthill-McKee order, where the band is narrow (BAND_MAX_FLOP), and
-by SuperLU (a symmetric fill-reducing order) beyond; the factor preconditions conjugate
-gradients for the next solves while the coordinates stay the same.
+The linear system over the moving coordinates is numbered in the reverse Cuthill-McKee order of
+the moving points and solved by conjugate gradients, preconditioned with a factor of a nearby
+matrix of narrower band: the fingertips' grip (every point under a fingertip coupled to every
+other) goes with the pockets' rank-one terms through Woodbury, and bending's second neighbours
+are lumped onto the diagonal (a positive semi-definite addition, so every iterate descends).
+That matrix is factored as a band, by LAPACK's blocked Cholesky, where the band is narrow
+(BAND_MAX_FLOP), and by SuperLU (a symmetric fill-reducing order) beyond; the factor
+preconditions the next solves too while the coordinates stay the same.
 """
 
 from __future__ import annotations
