@@ -4,8 +4,10 @@
     python benchmarks/linear_solvers.py --resolutions 30 --out docs/bench/linear.md
 
 The systems are the ones the integrator factors: the default scene (``one_pinch``) is run with
-``newton`` to 0.3 s, and every reduced matrix it factors from 0.3 to 0.4 s (the tent rising) is kept
-(the pockets' rank-one terms, applied by Woodbury around any of these solvers, are left out). Each
+``newton`` to 0.3 s, and every reduced matrix it factors from 0.3 to 0.4 s (the tent rising) is kept:
+the system less the pockets' and the fingertip's rank-one terms (applied by Woodbury around any of
+these solvers), bending's second neighbours lumped onto the diagonal, as newton factors it to
+precondition conjugate gradients on the whole system. Each
 solver then solves each system to a relative residual of 1e-8 or better where it is direct, 1e-6 where
 it is iterative, and the table gives the median cost. Solvers whose package is missing are listed as
 such (``pip install cholespy pyamg`` adds two of them; PARDISO through ``pypardiso`` brings MKL, about
@@ -47,14 +49,17 @@ def systems(resolution: int, t0_s: float = 0.3, t1_s: float = 0.4) -> tuple[list
     kept, seen = [], {"same": 0, "all": 0, "last": None}
     factorise, pcg = solver._factorise_and_solve, solver._pcg
 
-    def keep(A, U, s_k, rhs, ndof, dof, frame):
-        kept.append((A.copy(), rhs.copy()))
-        return factorise(A, U, s_k, rhs, ndof, dof, frame)
+    def keep(A_f, U, s_k, rhs, ndof, dof, frame):
+        rowptr, cols, vals = A_f
+        n = len(rowptr) - 1
+        kept.append((sp.csc_matrix((vals.copy(), cols.copy(), rowptr.copy()), shape=(n, n)), rhs.copy()))
+        return factorise(A_f, U, s_k, rhs, ndof, dof, frame)
 
-    def count(A, U, s_k, rhs, f, ndof, frame):
+    def count(A_f, U, s_k, rhs, f, ndof, dof, frame):
         seen["all"] += 1
-        seen["same"] += int(f["n"] == A.shape[0] and np.array_equal(f["ndof"], ndof))
-        return pcg(A, U, s_k, rhs, f, ndof, frame)
+        seen["same"] += int(f["n"] == len(A_f[0]) - 1 and np.array_equal(f["ndof"], ndof)
+                            and np.array_equal(f["dof"], dof))
+        return pcg(A_f, U, s_k, rhs, f, ndof, dof, frame)
 
     solver._factorise_and_solve, solver._pcg = keep, count
     sim.advance(t1_s - t0_s, record=False)
@@ -77,12 +82,13 @@ def superlu(spec):
 
 
 def banded(A):
-    """newton's own band factor (wetcloth.solvers.newton._BandedCholesky), whatever the band's width."""
+    """newton's own band factor (wetcloth.solvers.newton._BandedCholesky) in newton's numbering (the moving
+    points' reverse Cuthill-McKee order), whatever the band's width."""
     from wetcloth.solvers import newton
 
     keep, newton.BAND_MAX_FLOP = newton.BAND_MAX_FLOP, float("inf")
     try:
-        return newton._BandedCholesky.of(A)
+        return newton._BandedCholesky.of_ordered(A.indptr, A.indices, A.data)  # symmetric: its CSC is its CSR
     finally:
         newton.BAND_MAX_FLOP = keep
 
@@ -143,8 +149,8 @@ def measure(kept) -> list[list]:
 
     direct("SciPy SuperLU, minimum degree on A + A^T (newton's where the band is wide)", *superlu("MMD_AT_PLUS_A"))
     direct("SciPy SuperLU, COLAMD", *superlu("COLAMD"))
-    direct("banded Cholesky after reverse Cuthill-McKee (LAPACK dpbtrf; newton's where the band is narrow)", banded,
-           banded_solve)
+    direct("banded Cholesky in the points' reverse Cuthill-McKee order (LAPACK dpbtrf; newton's where the band is "
+           "narrow)", banded, banded_solve)
     try:
         direct("CHOLMOD (cholespy)", *cholmod())
     except ImportError:
