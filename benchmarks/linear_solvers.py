@@ -88,7 +88,7 @@ def banded(A):
 
     keep, newton.BAND_MAX_FLOP = newton.BAND_MAX_FLOP, float("inf")
     try:
-        return newton._BandedCholesky.of_ordered(A.indptr, A.indices, A.data)  # symmetric: its CSC is its CSR
+        return newton._BandedCholesky.of(A.indptr, A.indices, A.data)  # symmetric: its CSC is its CSR
     finally:
         newton.BAND_MAX_FLOP = keep
 

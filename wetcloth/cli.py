@@ -127,11 +127,12 @@ def parser() -> argparse.ArgumentParser:
 
 def one_blas_thread() -> None:
     """Let BLAS and LAPACK (OpenBLAS, numpy's and scipy's) run on one thread, unless the environment says
-    otherwise (OPENBLAS_NUM_THREADS, OMP_NUM_THREADS). The newton integrator's band factorisations are too
-    small to share: a second OpenBLAS thread spins beside them, and the app's cost per simulated second at
-    resolution 30 was 1.67 wall s with OpenBLAS's two threads on two cores, 1.40 with one (6.21 against
-    8.35 at 50; wetcloth_app.measure_cost). The app's browser and streamer need the other core anyway."""
-    if "OPENBLAS_NUM_THREADS" in os.environ or "OMP_NUM_THREADS" in os.environ:
+    how many (OPENBLAS_NUM_THREADS, MKL_NUM_THREADS, OMP_NUM_THREADS). The newton integrator's band
+    factorisations are too small to share: a second OpenBLAS thread spins beside them, and the app's cost
+    per simulated second at resolution 30 was 1.67 wall s with OpenBLAS's two threads on two cores, 1.36
+    with one (8.35 against 6.36 at 50; wetcloth_app.measure_cost). The app's browser and streamer need the
+    other core anyway. (A dask worker of ``record --scheduler`` keeps its own setting.)"""
+    if any(v in os.environ for v in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS")):
         return
     import scipy.linalg  # noqa: F401  (loads scipy's OpenBLAS, so that the limit reaches it)
     from threadpoolctl import threadpool_limits

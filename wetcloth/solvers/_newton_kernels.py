@@ -399,7 +399,10 @@ def diagonal_blocks(ndof, mass, drag, h, lump, rim_k, n0, f_pts, f_n, f_mu_lam, 
             f1 = 1.0
             df1 = 0.0
         iso = f1 / y if y > 0.0 else 2.0 / f_eps
-        along = (df1 - iso) / (y * y) if y > 0.0 else 0.0
+        along = df1 - iso if y > 0.0 else 0.0
+        if y > 0.0:
+            for a in range(3):
+                u[a] /= y  # the slip's direction
         ml = f_mu_lam[e]
         for p in range(3):
             for q in range(3):

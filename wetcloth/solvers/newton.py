@@ -121,43 +121,26 @@ def _friction_f1(y: np.ndarray, eps: float) -> np.ndarray:
 
 
 class _BandedCholesky:
-    """The Cholesky factor of a symmetric positive definite matrix in band storage, its rows and columns
-    renumbered by ``order`` (None: as they are); ``solve`` takes a vector or a matrix of right-hand sides,
-    as SuperLU's."""
+    """The Cholesky factor of a symmetric positive definite matrix in band storage, its rows and columns as
+    they are (newton numbers its systems in a band-narrowing order, _point_order); ``solve`` takes a vector
+    or a matrix of right-hand sides, as SuperLU's."""
 
-    def __init__(self, order, band):
-        self.order, self.band = order, band
-
-    @classmethod
-    def of(cls, A):
-        """The factor of a sparse ``A`` in the reverse Cuthill-McKee order, or None where its band would cost
-        more than BAND_MAX_FLOP (or ``A`` is not positive definite)."""
-        A = sp.csr_matrix((A.data, A.indices, A.indptr), shape=A.shape)  # symmetric: its CSC is its CSR
-        order = reverse_cuthill_mckee(A, symmetric_mode=True)
-        rank = np.empty(len(order), np.int64)
-        rank[order] = np.arange(len(order))
-        return cls._of(A.indptr, A.indices, A.data, rank, order)
+    def __init__(self, band):
+        self.band = band
 
     @classmethod
-    def of_ordered(cls, rowptr, cols, vals):
-        """:meth:`of` for a CSR system already numbered in a band-narrowing order (newton's are)."""
-        return cls._of(rowptr, cols, vals, np.arange(len(rowptr) - 1), None)
-
-    @classmethod
-    def _of(cls, indptr, indices, data, rank, order):
-        bw = kernels.bandwidth(indptr, indices, rank)
-        if (len(indptr) - 1) * float(bw + 1) ** 2 > BAND_MAX_FLOP:
+    def of(cls, rowptr, cols, vals):
+        """The factor of a symmetric CSR matrix, or None where its band would cost more than BAND_MAX_FLOP
+        (or it is not positive definite)."""
+        rank = np.arange(len(rowptr) - 1)
+        bw = kernels.bandwidth(rowptr, cols, rank)
+        if (len(rowptr) - 1) * float(bw + 1) ** 2 > BAND_MAX_FLOP:
             return None
-        c, info = dpbtrf(kernels.lower_band(indptr, indices, data, rank, bw), lower=1, overwrite_ab=1)
-        return cls(order, c) if info == 0 else None
+        c, info = dpbtrf(kernels.lower_band(rowptr, cols, vals, rank, bw), lower=1, overwrite_ab=1)
+        return cls(c) if info == 0 else None
 
     def solve(self, b):
-        if self.order is None:
-            return dpbtrs(self.band, b, lower=1)[0]
-        y, info = dpbtrs(self.band, b[self.order], lower=1)
-        out = np.empty_like(y)
-        out[self.order] = y
-        return out
+        return dpbtrs(self.band, b, lower=1)[0]
 
 
 class NewtonEuler(Solver):
@@ -254,7 +237,6 @@ class NewtonEuler(Solver):
         P = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(N, N))
         P.sum_duplicates()
         P.sort_indices()
-        self._pattern = P
         self._indptr, self._indices = P.indptr.astype(np.int64), P.indices.astype(np.int64)
 
         def slot(r, c):
@@ -391,6 +373,7 @@ class NewtonEuler(Solver):
     def _direction(self, grad, air_h, status, x):
         """The Newton direction (N, 3): the projected Hessian's system over the moving coordinates."""
         t_assembly = time.perf_counter()
+        self._inexact = False  # set where the solve stopped at its iteration cap (_factorise_and_solve)
         ndof, dof, frame, n_red = self._layout(status)
         self.last_dofs = n_red
         if n_red == 0:
@@ -449,7 +432,7 @@ class NewtonEuler(Solver):
         fill-reducing order."""
         rowptr, cols, vals = A
         n = len(rowptr) - 1
-        return _BandedCholesky.of_ordered(rowptr, cols, vals) or spla.splu(
+        return _BandedCholesky.of(rowptr, cols, vals) or spla.splu(
             sp.csc_matrix((vals, cols, rowptr), shape=(n, n)), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
             options={"SymmetricMode": True})  # symmetric: its CSR is its CSC
 
@@ -468,16 +451,20 @@ class NewtonEuler(Solver):
 
     def _factorise_and_solve(self, A_f, U, s_k, rhs, ndof, dof, frame):
         """Factor ``A_f`` (the reduced matrix, bending's far entries lumped: _build_pattern) and solve the
-        system by conjugate gradients preconditioned with it, Woodbury taking the rank-one terms U S U^T;
-        keep the factor for the next solves. A_f is the system's matrix plus a positive semi-definite part,
-        so every iterate from the first, A_f^-1 rhs, is a descent direction: one that has not reached
-        PCG_RTOL in PCG_FRESH_ITERATIONS is taken as it is (the line search sizes it)."""
+        system A by conjugate gradients preconditioned with P = A_f + U S U^T (Woodbury for the rank-one
+        terms); keep the factor for the next solves. P is A plus a positive semi-definite part (P >= A), so
+        the quadratic model q(z) = z^T A z / 2 - rhs^T z is negative at the first iterate P^-1 rhs
+        (q <= -rhs^T P^-1 rhs / 2), CG lowers it from there, and q(z) < 0 means rhs^T z > z^T A z / 2 > 0:
+        every iterate is a descent direction. One that has not reached PCG_RTOL in PCG_FRESH_ITERATIONS is
+        taken as it is, and the step it gives does not count as converged (``self._inexact``): P >= A makes
+        it short. (A stale factor has no such bound: its solves are used only where they converge.)"""
         f = self._factor_of(A_f, U, s_k, ndof, dof, frame)
         self._factor = f
         t0 = time.perf_counter()
-        z, _ = self._cg(self._preconditioner(f), self._operator(A_f, U, s_k, dof, ndof, frame), rhs,
+        z, solved = self._cg(self._preconditioner(f), self._operator(A_f, U, s_k, dof, ndof, frame), rhs,
                         PCG_FRESH_ITERATIONS)
         self.cost_s["solves"] += time.perf_counter() - t0
+        self._inexact = not solved
         return z
 
     def _factor_of(self, A, U, s_k, ndof, dof, frame):
@@ -711,10 +698,12 @@ class NewtonEuler(Solver):
             if self.trace is not None:
                 self.trace.append((iterations, alpha, move, E, phi, self.last_dofs))
             # Converged when the full Newton step is below the tolerance (a line search that cut the step
-            # short has not converged, however small its move), unless a sliding point crossed the edge of
+            # short has not converged, however small its move, nor has a direction whose solve stopped at
+            # its cap), unless a sliding point crossed the edge of
             # friction's smoothing: the step was sized by the other side's stiffness.
             newton_step = float(np.abs(p).max())
-            converged = small_step = newton_step < self.tol_m and not self._crossed_smoothing(x, trial)
+            converged = small_step = (newton_step < self.tol_m and not self._inexact
+                                      and not self._crossed_smoothing(x, trial))
             x = trial
             lifted = (status == NORMAL) & ~self._on_object(x)
             if lifted.any():  # a point held tangentially that lifted off is free at once
