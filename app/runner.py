@@ -48,7 +48,7 @@ RESOLUTIONS = (10, 12, 16, 20, 25, 30, 40, 50)
 # symplectic with the machine shared, so on the slow side). The app's
 # default resolution is chosen from it (realtime_resolution): re-measure it, and the default follows.
 MEASURED_COST_S_PER_S: dict[str, dict[int, float]] = {
-    "newton": {10: 0.29, 12: 0.30, 16: 0.37, 20: 0.60, 25: 0.82, 30: 2.12, 40: 4.33, 50: 9.42},
+    "newton": {10: 0.21, 12: 0.28, 16: 0.31, 20: 0.48, 25: 0.59, 30: 1.51, 40: 3.20, 50: 7.46},
     "xpbd": {10: 0.52, 12: 0.75, 16: 1.39, 20: 2.18, 25: 3.20, 30: 4.70, 40: 8.16, 50: 12.88},
     "implicit": {10: 5.4, 12: 4.7, 16: 9.5, 20: 17.1},
     "symplectic": {10: 24.9, 12: 31.5, 16: 50.7, 20: 72.0},

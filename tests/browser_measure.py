@@ -96,6 +96,9 @@ def main() -> int:
     p.add_argument("--screenshot", type=Path, default=None, help="take the README screenshot instead")
     p.add_argument("--resolution", type=int, default=None, help="for --screenshot (default: the app's)")
     args = p.parse_args()
+    from wetcloth.cli import one_blas_thread
+
+    one_blas_thread()  # as `wetcloth app` runs
     why = browser.missing()
     if why:
         print(f"browser_measure: {why}", file=sys.stderr)
