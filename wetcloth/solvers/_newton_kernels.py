@@ -28,6 +28,26 @@ def _spring_state(x, i, j, rest_s, k_s, ratio):
 
 
 @_jit
+def _gap(d0, x, xn, n0, i):
+    """Point i's gap over the object's tangent plane at its nearest surface point at the step's start
+    (``d0`` its gap then, ``n0`` the plane's normal)."""
+    return d0[i] + (x[i, 0] - xn[i, 0]) * n0[i, 0] + (x[i, 1] - xn[i, 1]) * n0[i, 1] + (x[i, 2] - xn[i, 2]) * n0[i, 2]
+
+
+@_jit
+def _slip(x, xn, i, n, e):
+    """Point i's move since the step's start along the plane of normal n[e]: its components and length."""
+    u0 = x[i, 0] - xn[i, 0]
+    u1 = x[i, 1] - xn[i, 1]
+    u2 = x[i, 2] - xn[i, 2]
+    un = u0 * n[e, 0] + u1 * n[e, 1] + u2 * n[e, 2]
+    u0 -= un * n[e, 0]
+    u1 -= un * n[e, 1]
+    u2 -= un * n[e, 2]
+    return u0, u1, u2, np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+
+
+@_jit
 def spring_lengths(x, si, sj):
     """Each spring's length at ``x`` (the step's start: its damping's reference)."""
     out = np.empty(si.shape[0])
@@ -296,7 +316,7 @@ def potential(x, x_hat, xn, mass, drag, gravity, h, si, sj, l_n, rest, k, c, rat
                 grad[p, 2] -= wk * r2
     # the film's adhesion: -t A (delta - g)^2 / (2 delta) within its range, continued linearly below contact
     for i in range(N):
-        g = d0[i] + (x[i, 0] - xn[i, 0]) * n0[i, 0] + (x[i, 1] - xn[i, 1]) * n0[i, 1] + (x[i, 2] - xn[i, 2]) * n0[i, 2]
+        g = _gap(d0, x, xn, n0, i)
         gap[i] = g
         t = adh_t[i]
         if t == 0.0 or g >= delta:
@@ -313,14 +333,7 @@ def potential(x, x_hat, xn, mass, drag, gravity, h, si, sj, l_n, rest, k, c, rat
     # kinetic friction, smoothed below eps (IPC's f0)
     for e in range(f_pts.shape[0]):
         p = f_pts[e]
-        u0 = x[p, 0] - xn[p, 0]
-        u1 = x[p, 1] - xn[p, 1]
-        u2 = x[p, 2] - xn[p, 2]
-        un = u0 * f_n[e, 0] + u1 * f_n[e, 1] + u2 * f_n[e, 2]
-        u0 -= un * f_n[e, 0]
-        u1 -= un * f_n[e, 1]
-        u2 -= un * f_n[e, 2]
-        y = np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+        u0, u1, u2, y = _slip(x, xn, p, f_n, e)
         eps = f_eps
         if y < eps:
             E += f_mu_lam[e] * (y * y / eps - y * y * y / (3.0 * eps * eps) + eps / 3.0)
@@ -385,13 +398,8 @@ def diagonal_blocks(ndof, mass, drag, h, lump, rim_k, n0, f_pts, f_n, f_mu_lam, 
         i = f_pts[e]
         if ndof[i] == 0:
             continue
-        u = np.empty(3)
-        for a in range(3):
-            u[a] = x[i, a] - xn[i, a]
-        un = u[0] * f_n[e, 0] + u[1] * f_n[e, 1] + u[2] * f_n[e, 2]
-        for a in range(3):
-            u[a] -= un * f_n[e, a]
-        y = np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+        u0, u1, u2, y = _slip(x, xn, i, f_n, e)
+        u = np.array((u0, u1, u2))
         if y < f_eps:
             f1 = 2.0 * y / f_eps - y * y / (f_eps * f_eps)
             df1 = 2.0 / f_eps - 2.0 * y / (f_eps * f_eps)
@@ -443,7 +451,7 @@ def gaps(d0, x, xn, n0):
     """Each point's gap over the object's tangent plane at its nearest surface point at the step's start."""
     out = np.empty(x.shape[0])
     for i in range(x.shape[0]):
-        out[i] = d0[i] + (x[i, 0] - xn[i, 0]) * n0[i, 0] + (x[i, 1] - xn[i, 1]) * n0[i, 1] + (x[i, 2] - xn[i, 2]) * n0[i, 2]
+        out[i] = _gap(d0, x, xn, n0, i)
     return out
 
 
@@ -454,7 +462,7 @@ def project_free(x, status, finite, d0, xn, n0):
     for i in range(x.shape[0]):
         if not finite[i] or (status[i] != 0 and status[i] != 2):
             continue
-        g = d0[i] + (x[i, 0] - xn[i, 0]) * n0[i, 0] + (x[i, 1] - xn[i, 1]) * n0[i, 1] + (x[i, 2] - xn[i, 2]) * n0[i, 2]
+        g = _gap(d0, x, xn, n0, i)
         if g < 0.0:
             for a in range(3):
                 x[i, a] -= g * n0[i, a]
@@ -469,7 +477,7 @@ def bound_active(status, x, grad, finite, d0, xn, n0):
     for i in range(x.shape[0]):
         if not finite[i] or (status[i] != 0 and status[i] != 2):
             continue
-        g = d0[i] + (x[i, 0] - xn[i, 0]) * n0[i, 0] + (x[i, 1] - xn[i, 1]) * n0[i, 1] + (x[i, 2] - xn[i, 2]) * n0[i, 2]
+        g = _gap(d0, x, xn, n0, i)
         if g <= 1e-12 and grad[i, 0] * n0[i, 0] + grad[i, 1] * n0[i, 1] + grad[i, 2] * n0[i, 2] > 0.0:
             out[i] = 1 if status[i] == 0 else 3
     return out
@@ -480,19 +488,7 @@ def crossed_smoothing(x, trial, xn, pts, n, eps):
     """Whether a friction point's slip (its move since the step's start along the object) is on one side
     of ``eps`` at ``x`` and on the other at ``trial``."""
     for e in range(pts.shape[0]):
-        i = pts[e]
-        ys = np.empty(2)
-        for k in range(2):
-            z = x if k == 0 else trial
-            u0 = z[i, 0] - xn[i, 0]
-            u1 = z[i, 1] - xn[i, 1]
-            u2 = z[i, 2] - xn[i, 2]
-            un = u0 * n[e, 0] + u1 * n[e, 1] + u2 * n[e, 2]
-            u0 -= un * n[e, 0]
-            u1 -= un * n[e, 1]
-            u2 -= un * n[e, 2]
-            ys[k] = np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
-        if (ys[0] < eps) != (ys[1] < eps):
+        if (_slip(x, xn, pts[e], n, e)[3] < eps) != (_slip(trial, xn, pts[e], n, e)[3] < eps):
             return True
     return False
 

@@ -72,7 +72,6 @@ preconditions the next solves too while the coordinates stay the same.
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -81,8 +80,6 @@ import scipy.sparse.linalg as spla
 from scipy.linalg.lapack import dpbtrf, dpbtrs
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-from ..forces.contact import update_touching
-from ..forces.pressure import _air_energy_j
 from ..scene import SceneError
 from . import _newton_kernels as kernels
 from .base import Solver
